@@ -1,0 +1,293 @@
+"""Instrumented, fast PyBullet locomotion envs: ``make_env("AntBulletEnv-v0")``.
+
+:class:`LocomotionEnv` wraps the stock ``pybullet-envs-gymnasium`` env.  Reset is the stock reset (same robot,
+same randomization, same physics settings); the step is re-implemented on the same simulation with the
+per-step state read in a handful of batched PyBullet calls (``getJointStates``, ``getLinkStates``, one
+``getContactPoints``) instead of the stock per-part Python objects, and with the same observation and reward
+(``tests/test_envs.py`` checks them against the stock step over full episodes).  ``fast=False`` runs the
+stock step instead and adds the same instrumentation on top (for the equivalence test and the benchmark).
+
+Every step's ``info`` carries, by name:
+
+- ``alive``, ``progress``, ``electricity``, ``joints_at_limit``: the stock reward terms (their sum is the reward);
+- ``contacts``: foot contacts of *this* step (the stock observation carries the previous step's);
+- ``torque``: the joint torques the simulator applied (N*m).  In position mode, ``getJointStates``' applied
+  motor torque; in torque mode PyBullet applies the commanded torque exactly and ``getJointStates`` reports 0
+  for ``TORQUE_CONTROL``, so it is the commanded ``torque_scale * max_torque * clip(a, -1, 1)``;
+- ``joint_vel`` (rad/s) and ``joint_pos`` (rad); ``x`` and ``vx``: the torso's x position and world x velocity.
+
+Control modes: ``control="torque"`` (the stock action: torque = torque_scale * max_torque * clip(a, -1, 1)) and
+``control="position"`` (the action is the joint target angles in rad, clipped to the joint limits, tracked by
+PyBullet's ``POSITION_CONTROL`` with ``positionGains=position_gain``, ``velocityGains=velocity_gain`` and the
+force limit ``torque_scale * max_torque``; PyBullet applies it at each of the 4 physics sub-steps).  In position
+mode the stock electricity term is computed from the *applied* torque normalized by the maximum torque, the
+quantity that plays the role of the stock's action there.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+import gymnasium
+import numpy as np
+import pybullet
+
+from cpgbench.errors import CpgbenchError
+from cpgbench.robots import ROBOTS, RobotSpec
+
+SUPPORTED_ENVS = tuple(ROBOTS)
+CONTROL_MODES = ("torque", "position")
+MAX_EPISODE_STEPS = 1000
+REWARD_TERMS = ("alive", "progress", "electricity", "joints_at_limit")
+_ENTRY_POINTS = {
+    "AntBulletEnv-v0": "pybullet_envs_gymnasium.gym_locomotion_envs:AntBulletEnv",
+    "HalfCheetahBulletEnv-v0": "pybullet_envs_gymnasium.gym_locomotion_envs:HalfCheetahBulletEnv",
+}
+
+
+def robot_spec(env_id: str) -> RobotSpec:
+    """The :class:`RobotSpec` of a supported env, or a one-line error listing the supported ones."""
+    if env_id not in ROBOTS:
+        raise CpgbenchError(f"unknown env {env_id!r}; supported envs: {', '.join(SUPPORTED_ENVS)}")
+    return ROBOTS[env_id]
+
+
+def _stock_env(env_id: str):
+    module, cls = _ENTRY_POINTS[env_id].split(":")
+    return getattr(importlib.import_module(module), cls)()
+
+
+class LocomotionEnv(gymnasium.Env):
+    """One PyBullet locomotion robot with a fast, instrumented step (see the module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 60}
+
+    def __init__(
+        self,
+        env_id: str,
+        control: str = "torque",
+        position_gain: float = 0.5,
+        velocity_gain: float = 1.0,
+        torque_scale: float = 1.0,
+        fast: bool = True,
+    ):
+        self.spec_robot = robot_spec(env_id)
+        if control not in CONTROL_MODES:
+            raise CpgbenchError(f"unknown control mode {control!r}; choose one of {', '.join(CONTROL_MODES)}")
+        for name, val in (("position_gain", position_gain), ("velocity_gain", velocity_gain)):
+            if not np.isfinite(val) or val < 0:
+                raise CpgbenchError(f"{name} must be a finite number >= 0, got {val!r}")
+        if not np.isfinite(torque_scale) or torque_scale <= 0:
+            raise CpgbenchError(f"torque_scale must be a finite number > 0, got {torque_scale!r}")
+        if control == "position" and not fast:
+            raise CpgbenchError("control='position' needs the fast step (fast=True)")
+        self.env_id = env_id
+        self.control = control
+        self.position_gain = float(position_gain)
+        self.velocity_gain = float(velocity_gain)
+        self.torque_scale = float(torque_scale)
+        self.fast = fast
+        self.stock = _stock_env(env_id)
+        self.observation_space = self.stock.observation_space
+        self.action_space = self.stock.action_space
+        self.dt = 0.0165
+        self._cached = False
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs, _ = self.stock.reset(seed=seed)
+        if not self._cached:
+            self._cache_ids()
+        r = self.stock.robot
+        self._potential = float(self.stock.potential)
+        self._initial_z = r.initial_z
+        self._feet = np.zeros(len(self.spec_robot.foot_names), dtype=np.float32)
+        self.dt = float(self.stock.scene.dt)
+        js = self._p.getJointStates(self._body, self._jidx)
+        self._info0 = {
+            **{k: 0.0 for k in REWARD_TERMS},
+            "contacts": self._feet.copy(),
+            "torque": np.zeros(len(self._jidx)),
+            "joint_vel": np.array([s[1] for s in js]),
+            "joint_pos": np.array([s[0] for s in js]),
+            "x": float(r.body_real_xyz[0]),
+            "vx": 0.0,
+        }
+        return obs, dict(self._info0)
+
+    def _cache_ids(self) -> None:
+        st, r = self.stock, self.stock.robot
+        self._p = st._p
+        self._body = r.robot_body.bodies[r.robot_body.bodyIndex]
+        joints = r.ordered_joints
+        names = tuple(j.joint_name for j in joints)
+        if names != self.spec_robot.joint_names:
+            raise CpgbenchError(f"{self.env_id}: joint order {names} differs from {self.spec_robot.joint_names}")
+        self._jidx = [j.jointIndex for j in joints]
+        self.joint_lower = np.array([j.lowerLimit for j in joints])
+        self.joint_upper = np.array([j.upperLimit for j in joints])
+        self.max_torque = np.array([r.power * j.power_coef for j in joints])
+        # parts in the stock dict's order: (kind, index); kind 0 = link of the robot, 1 = robot base, 2 = static
+        self._part_links: list[int] = []
+        kinds = []
+        static = []
+        for part in r.parts.values():
+            body = part.bodies[part.bodyIndex]
+            if body == self._body and part.bodyPartIndex >= 0:
+                kinds.append((0, len(self._part_links)))
+                self._part_links.append(part.bodyPartIndex)
+            elif body == self._body:
+                kinds.append((1, 0))
+            else:  # the floor: static, read once
+                kinds.append((2, len(static)))
+                static.append(part.current_position())
+        self._part_kinds = kinds
+        self._static_xyz = np.array(static).reshape(-1, 3)
+        tb = r.robot_body.bodyPartIndex
+        self._torso_link = self._part_links.index(tb) if tb >= 0 else -1
+        if tb >= 0 and tb not in self._part_links:  # pragma: no cover - both robots list the torso as a part
+            raise CpgbenchError(f"{self.env_id}: torso link {tb} is not among the parts")
+        self._foot_of_link = {f.bodyPartIndex: i for i, f in enumerate(r.feet)}
+        self._ground = set(st.ground_ids)
+        self._zeros = [0.0] * len(self._jidx)
+        self._kp = [self.position_gain] * len(self._jidx)
+        self._kd = [self.velocity_gain] * len(self._jidx)
+        self._force = list(self.torque_scale * self.max_torque)
+        self.mass = float(sum(self._p.getDynamicsInfo(self._body, i)[0]
+                              for i in range(-1, self._p.getNumJoints(self._body))))
+        self._cached = True
+
+    # ------------------------------------------------------------------ step
+    def step(self, action):
+        a = np.asarray(action)
+        if a.shape != (len(self._jidx),):
+            raise CpgbenchError(f"{self.env_id}: action must have shape ({len(self._jidx)},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise CpgbenchError(f"{self.env_id}: non-finite action {a.tolist()}")
+        if not self.fast:
+            return self._stock_step(a)
+        p, body, jidx = self._p, self._body, self._jidx
+        if self.control == "torque":
+            forces = self.torque_scale * self.max_torque * np.clip(a, -1.0, 1.0)
+            p.setJointMotorControlArray(body, jidx, pybullet.TORQUE_CONTROL, forces=forces.tolist())
+        else:
+            target = np.clip(a, self.joint_lower, self.joint_upper)
+            p.setJointMotorControlArray(
+                body, jidx, pybullet.POSITION_CONTROL, targetPositions=target.tolist(), targetVelocities=self._zeros,
+                positionGains=self._kp, velocityGains=self._kd, forces=self._force,
+            )
+        p.stepSimulation()
+        return self._observe(a, forces if self.control == "torque" else None)
+
+    def _observe(self, a: np.ndarray, commanded: np.ndarray | None):
+        p, body = self._p, self._body
+        js = p.getJointStates(body, self._jidx)
+        pos = np.array([s[0] for s in js])
+        vel = np.array([s[1] for s in js])
+        torque = commanded if commanded is not None else np.array([s[3] for s in js])
+        lo, hi = self.joint_lower, self.joint_upper
+        j = np.empty(2 * len(js), dtype=np.float32)
+        j[0::2] = 2 * (pos - lo) / (hi - lo) - 1.0
+        j[1::2] = 0.1 * vel
+        joint_speeds = j[1::2]
+        joints_at_limit = np.count_nonzero(np.abs(j[0::2]) > 0.99)
+
+        torso_is_link = self._torso_link >= 0
+        ls = p.getLinkStates(body, self._part_links, computeLinkVelocity=1 if torso_is_link else 0)
+        base_pos, base_orn = p.getBasePositionAndOrientation(body)
+        xyz = np.empty((len(self._part_kinds), 3))
+        for n, (kind, i) in enumerate(self._part_kinds):
+            xyz[n] = ls[i][0] if kind == 0 else (base_pos if kind == 1 else self._static_xyz[i])
+        if torso_is_link:
+            tpos, torn, speed = ls[self._torso_link][0], ls[self._torso_link][1], ls[self._torso_link][6]
+        else:
+            tpos, torn = base_pos, base_orn
+            speed = p.getBaseVelocity(body)[0]
+        bx, by, bz = xyz[:, 0].mean(), xyz[:, 1].mean(), tpos[2]
+        roll, pitch, yaw = p.getEulerFromQuaternion(torn)
+        st = self.stock
+        theta = np.arctan2(st.walk_target_y - by, st.walk_target_x - bx)
+        dist = np.linalg.norm([st.walk_target_y - by, st.walk_target_x - bx])
+        angle = theta - yaw
+        c, s = np.cos(-yaw), np.sin(-yaw)
+        vx, vy, vz = np.dot(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]), np.asarray(speed))
+        more = np.array(
+            [bz - self._initial_z, np.sin(angle), np.cos(angle), 0.3 * vx, 0.3 * vy, 0.3 * vz, roll, pitch],
+            dtype=np.float32,
+        )
+        state = np.clip(np.concatenate([more, j, self._feet]), -5, +5)
+
+        alive = float(self._alive_bonus(state[0] + self._initial_z, pitch))
+        done = alive < 0 if self.env_id != "HalfCheetahBulletEnv-v0" else False
+        finite = bool(np.isfinite(state).all())
+        done = done or not finite
+        potential_old = self._potential
+        self._potential = -dist / st.scene.dt
+        progress = float(self._potential - potential_old)
+
+        feet = np.zeros_like(self._feet)
+        for pt in p.getContactPoints(bodyA=body):
+            k = self._foot_of_link.get(pt[3])
+            if k is not None and (pt[2], pt[4]) in self._ground:
+                feet[k] = 1.0
+        self._feet = feet
+
+        if self.control == "position":
+            a = torque / (self.torque_scale * self.max_torque)
+        electricity = st.electricity_cost * float(np.abs(a * joint_speeds).mean())
+        electricity += st.stall_torque_cost * float(np.square(a).mean())
+        jl = float(st.joints_at_limit_cost * joints_at_limit)
+        reward = sum([alive, progress, electricity, jl, 0.0])
+        info = {
+            "alive": alive, "progress": progress, "electricity": electricity, "joints_at_limit": jl,
+            "contacts": feet.copy(), "torque": torque, "joint_vel": vel, "joint_pos": pos,
+            "x": float(tpos[0]), "vx": float(speed[0]),
+        }
+        if not finite:
+            info["nonfinite"] = True
+        return state, reward, bool(done), False, info
+
+    def _alive_bonus(self, z: float, pitch: float) -> float:
+        if self.env_id == "AntBulletEnv-v0":
+            return +1 if z > 0.26 else -1
+        f = self._feet
+        return +1 if abs(pitch) < 1.0 and not f[1] and not f[2] and not f[4] and not f[5] else -1
+
+    def _stock_step(self, a: np.ndarray):
+        """The stock step, plus the same instrumentation read back from the simulator."""
+        st = self.stock
+        if self.torque_scale != 1.0:
+            raise CpgbenchError("torque_scale != 1 needs the fast step (fast=True)")
+        state, reward, done, trunc, _ = st.step(a)
+        js = self._p.getJointStates(self._body, self._jidx)
+        info = dict(zip(REWARD_TERMS, map(float, st.rewards[:4])))
+        info.update(
+            contacts=np.array(st.robot.feet_contact, dtype=np.float32),
+            torque=self.max_torque * np.clip(a, -1.0, 1.0), joint_vel=np.array([s[1] for s in js]),
+            joint_pos=np.array([s[0] for s in js]), x=float(st.robot.body_real_xyz[0]),
+            vx=float(st.robot.robot_body.speed()[0]),
+        )
+        return state, reward, done, trunc, info
+
+    def render(self):
+        return self.stock.render()
+
+    def close(self):
+        self.stock.close()
+
+
+def make_env(
+    env_id: str,
+    control: str = "torque",
+    position_gain: float = 0.5,
+    velocity_gain: float = 1.0,
+    torque_scale: float = 1.0,
+    fast: bool = True,
+    max_episode_steps: int | None = MAX_EPISODE_STEPS,
+) -> gymnasium.Env:
+    """An instrumented env for ``env_id`` (one of :data:`SUPPORTED_ENVS`), with gymnasium's ``TimeLimit``."""
+    env = LocomotionEnv(env_id, control, position_gain, velocity_gain, torque_scale, fast)
+    if max_episode_steps:
+        env = gymnasium.wrappers.TimeLimit(env, max_episode_steps)
+    return env

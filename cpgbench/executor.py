@@ -1,0 +1,157 @@
+"""One pluggable executor for every fan-out in the project (CMA-ES populations, evaluation grids, seeds).
+
+``make_executor("serial")`` runs tasks in-process, in order (deterministic tests); ``"local"`` uses a pool of
+worker processes; ``"ray"`` uses ``ray.util.multiprocessing.Pool`` (``ray_address`` joins a running cluster;
+without it a local Ray instance starts).  All three expose ``map(fn, tasks) -> list`` with results in task
+order, so the same seeds give the same numbers whichever executor ran them.  ``fn`` must be a picklable
+top-level function and every task must carry its own seed.
+
+A worker that dies does not lose the study: the local pool is rebuilt and the unfinished tasks are retried
+(``retries`` times) before the error propagates; results already computed are kept.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+import os
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
+from cpgbench.errors import CpgbenchError
+
+EXECUTORS = ("serial", "local", "ray")
+
+
+class SerialExecutor:
+    kind = "serial"
+    workers = 0
+
+    def map(self, fn: Callable, tasks: Iterable, progress: Callable[[int, Any], None] | None = None) -> list:
+        out = []
+        for i, t in enumerate(tasks):
+            out.append(fn(t))
+            if progress:
+                progress(i, out[-1])
+        return out
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _init_worker() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+class LocalExecutor(SerialExecutor):
+    """A process pool (spawned workers, one torch thread each) that survives a worker's death."""
+
+    kind = "local"
+
+    def __init__(self, workers: int, retries: int = 2):
+        self.workers = int(workers)
+        self.retries = retries
+        self._pool: cf.ProcessPoolExecutor | None = None
+
+    def _get_pool(self) -> cf.ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = cf.ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
+                                                initializer=_init_worker)
+        return self._pool
+
+    def map(self, fn: Callable, tasks: Iterable, progress: Callable[[int, Any], None] | None = None) -> list:
+        tasks = list(tasks)
+        results: dict[int, Any] = {}
+        todo = list(range(len(tasks)))
+        for attempt in range(self.retries + 1):
+            pool = self._get_pool()
+            futs = {pool.submit(fn, tasks[i]): i for i in todo}
+            try:
+                for f in cf.as_completed(futs):
+                    results[futs[f]] = f.result()
+                    if progress:
+                        progress(futs[f], results[futs[f]])
+                break
+            except cf.process.BrokenProcessPool:
+                self._pool = None  # a worker died: rebuild the pool and retry what is unfinished
+                todo = [i for i in todo if i not in results]
+                if attempt == self.retries:
+                    raise CpgbenchError(
+                        f"worker processes died {self.retries + 1} times; {len(results)}/{len(tasks)} tasks finished"
+                    ) from None
+        return [results[i] for i in range(len(tasks))]
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+
+
+class RayExecutor(SerialExecutor):
+    """``ray.util.multiprocessing.Pool``: the process-pool interface on a Ray cluster (or a local instance)."""
+
+    kind = "ray"
+
+    def __init__(self, workers: int | None = None, ray_address: str | None = None, retries: int = 2):
+        try:
+            import ray
+            from ray.util.multiprocessing import Pool
+        except ImportError:
+            raise CpgbenchError("the ray executor needs Ray: pip install 'cpgbench[ray]'") from None
+        if not ray.is_initialized():
+            kw = {"address": ray_address} if ray_address else {"num_cpus": workers or os.cpu_count()}
+            ray.init(ignore_reinit_error=True, log_to_driver=False, include_dashboard=False, **kw)
+        self._ray = ray
+        self.workers = workers or int(ray.cluster_resources().get("CPU", 1))
+        self.retries = retries
+        self._pool = Pool(processes=self.workers, ray_address=ray_address)
+
+    def map(self, fn: Callable, tasks: Iterable, progress: Callable[[int, Any], None] | None = None) -> list:
+        tasks = list(tasks)
+        results: dict[int, Any] = {}
+        todo = list(range(len(tasks)))
+        for attempt in range(self.retries + 1):
+            try:
+                for i, r in zip(todo, self._pool.imap(fn, [tasks[i] for i in todo])):
+                    results[i] = r
+                    if progress:
+                        progress(i, r)
+                break
+            except Exception as exc:  # a lost actor surfaces as a Ray error: retry what is unfinished
+                if "RayActorError" not in type(exc).__name__ and "WorkerCrashed" not in type(exc).__name__:
+                    raise
+                todo = [i for i in todo if i not in results]
+                if attempt == self.retries:
+                    raise CpgbenchError(f"Ray workers died; {len(results)}/{len(tasks)} tasks finished") from None
+        return [results[i] for i in range(len(tasks))]
+
+    def close(self) -> None:
+        self._pool.close()
+
+
+def make_executor(kind: str = "local", workers: int | None = None, ray_address: str | None = None):
+    """``serial`` (also ``workers=0``), ``local`` (a process pool) or ``ray``."""
+    if kind not in EXECUTORS:
+        raise CpgbenchError(f"unknown executor {kind!r}; choose one of {', '.join(EXECUTORS)}")
+    if workers is not None and workers < 0:
+        raise CpgbenchError(f"workers must be >= 0, got {workers}")
+    if kind == "serial" or (kind == "local" and workers == 0):
+        return SerialExecutor()
+    if kind == "local":
+        return LocalExecutor(workers or os.cpu_count() or 1)
+    return RayExecutor(workers, ray_address)
+
+
+def chunks(seq: Sequence, n: int) -> list[Sequence]:
+    """Split ``seq`` into ``n`` nearly equal consecutive chunks (no empty ones)."""
+    n = max(1, min(n, len(seq)))
+    k, m = divmod(len(seq), n)
+    return [seq[i * k + min(i, m) : (i + 1) * k + min(i + 1, m)] for i in range(n)]

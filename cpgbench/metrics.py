@@ -1,0 +1,150 @@
+"""Gait and effort metrics: the thesis's gait frequency, duty factor, torque, power, cost of transport.
+
+**Gait frequency** (thesis Sec. 4.1): 2*pi times the number of touchdowns per second per limb.
+
+Chatter.  A real foot contact flickers on and off for a few control steps around touchdown and lift-off,
+and a foot can bounce or scuff within a stance; counting every 0 -> 1 edge then reports up to twice the true
+rate.  :func:`debounce` handles it in two stages:
+
+1. hysteresis: the filtered contact only changes state once the raw signal has held the new value for
+   ``min_hold`` consecutive steps (default 3 steps = 50 ms at dt = 0.0165 s; the shortest stance of interest,
+   at omega = 25 rad/s with a period of 15 steps, lasts 4-5 steps);
+2. optionally (``rel_swing > 0``; off by default) short lifts: a swing (run of 0s) shorter than ``rel_swing``
+   times the limb's 75th-percentile swing length is treated as a bounce within stance and filled in.  Measured
+   on the open-loop sinusoid's Ant rollouts it also removes real, irregular short steps at low omega (it
+   under-counts by up to 30 %), so the default counts every swing that survives the hysteresis.
+
+A touchdown is a 0 -> 1 edge of the filtered signal.
+
+Partial cycles.  The episode's ends cut cycles at arbitrary phases, so the rate is not ``touchdowns / T``.
+Per limb it is ``(n - 1) / (t_last - t_first)``: the number of complete stride periods between the first and
+the last touchdown divided by the time they span.  A limb with fewer than 2 touchdowns has rate 0 (it did not
+step).  :func:`gait_frequency` averages over limbs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cpgbench.errors import CpgbenchError
+
+DEFAULT_MIN_HOLD = 3
+DEFAULT_REL_SWING = 0.0
+
+
+def _check_contacts(contacts) -> np.ndarray:
+    c = np.asarray(contacts)
+    if c.ndim != 2:
+        raise CpgbenchError(f"contacts must be a (T, limbs) array of 0/1, got shape {c.shape}")
+    if c.shape[0] < 1 or c.shape[1] < 1:
+        raise CpgbenchError(f"contacts must have at least one step and one limb, got shape {c.shape}")
+    if not np.all((c == 0) | (c == 1)):
+        raise CpgbenchError("contacts must contain only 0 and 1")
+    return c.astype(np.int8)
+
+
+def _check_dt(dt: float) -> float:
+    if not (dt > 0) or not np.isfinite(dt):
+        raise CpgbenchError(f"dt must be a positive number of seconds, got {dt!r}")
+    return float(dt)
+
+
+def _runs(col: np.ndarray) -> list[tuple[int, int, int]]:
+    """(value, start, length) of each run of equal values."""
+    edges = np.flatnonzero(np.diff(col)) + 1
+    starts = np.concatenate([[0], edges])
+    ends = np.concatenate([edges, [len(col)]])
+    return [(int(col[s]), int(s), int(e - s)) for s, e in zip(starts, ends)]
+
+
+def debounce(contacts, min_hold: int = DEFAULT_MIN_HOLD, rel_swing: float = DEFAULT_REL_SWING) -> np.ndarray:
+    """Hysteresis (``min_hold`` steps), then fill swings shorter than ``rel_swing`` x the 75th-percentile swing."""
+    out = _hysteresis(contacts, min_hold)
+    if rel_swing <= 0:
+        return out
+    for k in range(out.shape[1]):
+        runs = _runs(out[:, k])
+        # interior swings only: the ends are partial
+        swings = [(s, n) for v, s, n in runs[1:-1] if v == 0]
+        if len(swings) < 2:
+            continue
+        thresh = rel_swing * np.percentile([n for _, n in swings], 75)
+        for s, n in swings:
+            if n < thresh:
+                out[s : s + n, k] = 1
+    return out
+
+
+def _hysteresis(contacts, min_hold: int) -> np.ndarray:
+    c = _check_contacts(contacts)
+    if min_hold < 1:
+        raise CpgbenchError(f"min_hold must be >= 1, got {min_hold}")
+    out = np.empty_like(c)
+    for k in range(c.shape[1]):
+        state, run, col = c[0, k], 0, c[:, k]
+        for t in range(len(col)):
+            if col[t] != state:
+                run += 1
+                if run >= min_hold:
+                    state = col[t]
+                    out[t - min_hold + 1 : t + 1, k] = state  # the switch happened where the run began
+                    run = 0
+                    continue
+            else:
+                run = 0
+            out[t, k] = state
+    return out
+
+
+def touchdowns(contacts, min_hold: int = DEFAULT_MIN_HOLD, rel_swing: float = DEFAULT_REL_SWING) -> list[np.ndarray]:
+    """Per limb, the step indices of touchdowns (0 -> 1 edges of the debounced contact)."""
+    f = debounce(contacts, min_hold, rel_swing)
+    edges = np.diff(f, axis=0) == 1
+    return [np.flatnonzero(edges[:, k]) + 1 for k in range(f.shape[1])]
+
+
+def limb_frequencies(
+    contacts, dt: float, min_hold: int = DEFAULT_MIN_HOLD, rel_swing: float = DEFAULT_REL_SWING
+) -> np.ndarray:
+    """Per-limb gait angular frequency (rad/s): 2*pi * (n - 1) / (t_last - t_first), 0 if n < 2."""
+    dt = _check_dt(dt)
+    rates = []
+    for td in touchdowns(contacts, min_hold, rel_swing):
+        rates.append(0.0 if len(td) < 2 else (len(td) - 1) / ((td[-1] - td[0]) * dt))
+    return 2 * np.pi * np.array(rates)
+
+
+def gait_frequency(
+    contacts, dt: float, min_hold: int = DEFAULT_MIN_HOLD, rel_swing: float = DEFAULT_REL_SWING
+) -> float:
+    """The thesis's observed gait angular frequency: 2*pi * touchdowns per second, averaged over limbs."""
+    return float(limb_frequencies(contacts, dt, min_hold, rel_swing).mean())
+
+
+def duty_factor(contacts, min_hold: int = DEFAULT_MIN_HOLD) -> float:
+    """Fraction of time in stance (hysteresis-filtered only), averaged over limbs."""
+    return float(_hysteresis(contacts, min_hold).mean())
+
+
+def effort_summary(torque, joint_vel, dt: float, distance: float | None = None, mass: float | None = None) -> dict:
+    """Mean |tau|, mean tau^2, mean mechanical power sum_j |tau_j * qdot_j| and cost of transport.
+
+    ``torque`` and ``joint_vel`` are (T, joints) arrays in N*m and rad/s.  The cost of transport is
+    energy / (m g d) with energy = sum_t power_t * dt; it is NaN when the distance is <= 0 or no mass is given.
+    """
+    tau = np.asarray(torque, dtype=float)
+    qd = np.asarray(joint_vel, dtype=float)
+    if tau.shape != qd.shape or tau.ndim != 2:
+        raise CpgbenchError(f"torque and joint_vel must be (T, joints) arrays of one shape, got {tau.shape}, {qd.shape}")
+    dt = _check_dt(dt)
+    if len(tau) == 0:
+        return {"mean_abs_torque": np.nan, "mean_sq_torque": np.nan, "mean_power": np.nan, "cost_of_transport": np.nan}
+    power = np.abs(tau * qd).sum(axis=1)
+    energy = float(power.sum() * dt)
+    cot = energy / (mass * 9.81 * distance) if (mass and distance and distance > 0) else float("nan")
+    return {
+        "mean_abs_torque": float(np.abs(tau).mean()),
+        "mean_sq_torque": float(np.square(tau).mean()),
+        "mean_power": float(power.mean()),
+        "cost_of_transport": cot,
+    }

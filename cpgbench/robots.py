@@ -1,0 +1,64 @@
+"""Per-robot facts the rest of the project needs: joints, limits, motor torques, limbs, leg layout.
+
+Limits and torques are read from the stock env (see :func:`cpgbench.envs.make_env`); the static facts here
+are what the gait metric and the CPG need to know about each robot.
+
+Ant leg layout, checked against the joint positions at reset (walk target is +x, left is +y): the feet named
+``front_left_foot`` (leg 1, hip at (+, +)) and ``right_back_foot`` (leg 4, hip at (+, -)) are the *front*
+legs; ``front_right_foot`` (leg 2, (-, +)) and ``left_back_foot`` (leg 3, (-, -)) are the hind legs.  So the
+legs are 1 = LF, 2 = LH, 3 = RH, 4 = RF, and the trot diagonals are (1, 3) and (2, 4).
+:func:`tests.test_envs` re-derives this from the simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    env_id: str
+    obs_dim: int
+    action_dim: int
+    joint_names: tuple[str, ...]
+    foot_names: tuple[str, ...]  # the contacts the stock env tracks, in its order
+    limb_names: tuple[str, ...]  # the contacts the gait metric counts touchdowns of
+    power: float
+    power_coef: tuple[float, ...]
+
+    @property
+    def max_torque(self) -> tuple[float, ...]:
+        """The motor's maximum torque (N*m) per joint: power * power_coef, as the stock env applies it."""
+        return tuple(self.power * c for c in self.power_coef)
+
+    @property
+    def limb_index(self) -> tuple[int, ...]:
+        return tuple(self.foot_names.index(n) for n in self.limb_names)
+
+
+ANT = RobotSpec(
+    env_id="AntBulletEnv-v0",
+    obs_dim=28,
+    action_dim=8,
+    joint_names=("hip_1", "ankle_1", "hip_2", "ankle_2", "hip_3", "ankle_3", "hip_4", "ankle_4"),
+    foot_names=("front_left_foot", "front_right_foot", "left_back_foot", "right_back_foot"),
+    limb_names=("front_left_foot", "front_right_foot", "left_back_foot", "right_back_foot"),
+    power=2.5,
+    power_coef=(100.0,) * 8,
+)
+
+HALF_CHEETAH = RobotSpec(
+    env_id="HalfCheetahBulletEnv-v0",
+    obs_dim=26,
+    action_dim=6,
+    joint_names=("bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot"),
+    foot_names=("ffoot", "fshin", "fthigh", "bfoot", "bshin", "bthigh"),
+    limb_names=("ffoot", "bfoot"),
+    power=0.90,
+    power_coef=(120.0, 90.0, 60.0, 140.0, 60.0, 30.0),
+)
+
+ROBOTS: dict[str, RobotSpec] = {r.env_id: r for r in (ANT, HALF_CHEETAH)}
+
+# Ant legs in action order (leg k drives hip_k, ankle_k), by where they are: 1 LF, 2 LH, 3 RH, 4 RF.
+ANT_LEG_POSITIONS = ("LF", "LH", "RH", "RF")

@@ -1,0 +1,84 @@
+import gymnasium
+import numpy as np
+import pytest
+
+from cpgbench.envs import SUPPORTED_ENVS, make_env, robot_spec
+from cpgbench.errors import CpgbenchError
+
+
+def test_unknown_env_and_bad_settings():
+    with pytest.raises(CpgbenchError, match="supported envs: AntBulletEnv-v0, HalfCheetahBulletEnv-v0"):
+        make_env("Nope")
+    with pytest.raises(CpgbenchError, match="position_gain"):
+        make_env("AntBulletEnv-v0", control="position", position_gain=-1.0)
+    with pytest.raises(CpgbenchError, match="torque_scale"):
+        make_env("AntBulletEnv-v0", torque_scale=0.0)
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("env_id", SUPPORTED_ENVS)
+def test_fast_step_matches_stock_over_full_episodes(env_id):
+    """Same seed, same actions: the fast step gives the stock observation, reward and termination."""
+    fast, stock = make_env(env_id), make_env(env_id, fast=False)
+    ref = gymnasium.make(env_id)  # the untouched stock env, through gymnasium itself
+    rng = np.random.default_rng(1)
+    for seed in (0, 1):
+        o1, _ = fast.reset(seed=seed)
+        o2, _ = stock.reset(seed=seed)
+        o3, _ = ref.reset(seed=seed)
+        assert np.array_equal(o1, o3) and np.array_equal(o2, o3)
+        for _ in range(1000):
+            a = rng.uniform(-1.2, 1.2, fast.action_space.shape).astype(np.float32)
+            s1, s2, s3 = fast.step(a), stock.step(a), ref.step(a)
+            np.testing.assert_allclose(s1[0], s3[0], rtol=1e-6, atol=1e-6)
+            assert s1[1] == pytest.approx(s3[1], abs=1e-5)
+            assert s1[2:4] == s3[2:4]
+            for k in ("alive", "progress", "electricity", "joints_at_limit", "contacts", "torque"):
+                np.testing.assert_allclose(s1[4][k], s2[4][k], rtol=1e-6, atol=1e-6)
+            assert sum(s1[4][k] for k in ("alive", "progress", "electricity", "joints_at_limit")) == pytest.approx(s1[1])
+            if s1[2] or s1[3]:
+                break
+
+
+@pytest.mark.sim
+def test_info_contacts_are_this_steps_and_torques_are_applied():
+    env = make_env("AntBulletEnv-v0")
+    obs, _ = env.reset(seed=0)
+    prev = None
+    for _ in range(60):
+        obs, _, _, _, info = env.step(np.ones(8, dtype=np.float32))
+        if prev is not None:  # the observation's last 4 entries are the previous step's contacts
+            assert np.array_equal(obs[-4:], prev)
+        prev = info["contacts"]
+        spec = robot_spec("AntBulletEnv-v0")
+        np.testing.assert_allclose(info["torque"], spec.max_torque)  # torque control: applied = commanded
+
+
+@pytest.mark.sim
+def test_position_control_tracks_targets_with_explicit_force():
+    env = make_env("AntBulletEnv-v0", control="position", position_gain=0.5)
+    env.reset(seed=0)
+    target = np.array([0.2, 1.0, -0.2, -1.0, 0.2, -1.0, -0.2, 1.0])
+    for _ in range(100):
+        _, _, _, _, info = env.step(target)
+    np.testing.assert_allclose(info["joint_pos"], target, atol=0.1)
+    assert np.all(np.abs(info["torque"]) <= np.array(robot_spec("AntBulletEnv-v0").max_torque) + 1e-6)
+
+
+@pytest.mark.sim
+def test_ant_leg_layout_from_geometry():
+    """Legs 1 and 4 are the front ones (+x = walk target); the trot diagonals are (1, 3) and (2, 4)."""
+    env = make_env("AntBulletEnv-v0")
+    env.reset(seed=0)
+    r = env.unwrapped.stock.robot
+    xy = [r.parts[f].current_position()[:2] for f in r.foot_list]
+    front = [k + 1 for k, (x, _) in enumerate(xy) if x > 0]
+    left = [k + 1 for k, (_, y) in enumerate(xy) if y > 0]
+    assert front == [1, 4] and left == [1, 2]
+
+
+def test_nonfinite_action_is_a_clear_error():
+    env = make_env("AntBulletEnv-v0")
+    env.reset(seed=0)
+    with pytest.raises(CpgbenchError, match="non-finite"):
+        env.step(np.full(8, np.nan))

@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+
+from cpgbench import metrics
+from cpgbench.errors import CpgbenchError
+
+DT = 0.0165
+
+
+def square_train(omega: float, steps: int, duty: float = 0.5, phase: float = 0.0) -> np.ndarray:
+    t = np.arange(steps) * DT
+    return (((omega * t + phase) / (2 * np.pi)) % 1.0 < duty).astype(int)
+
+
+@pytest.mark.parametrize("omega", [6.0, 10.0, 15.0, 25.0])
+def test_clean_train_frequency(omega):
+    c = np.column_stack([square_train(omega, 1000, phase=p) for p in (0.0, 1.0, 2.0, 3.0)])
+    assert metrics.gait_frequency(c, DT) == pytest.approx(omega, rel=0.02)
+    assert metrics.duty_factor(c) == pytest.approx(0.5, abs=0.03)
+
+
+def test_chatter_does_not_double_count():
+    rng = np.random.default_rng(0)
+    omega = 10.0
+    c = square_train(omega, 1000, duty=0.6)
+    noisy = c.copy()
+    edges = np.flatnonzero(np.diff(c)) + 1
+    for e in edges:  # flicker for up to 2 steps on each side of every edge
+        for k in range(-2, 3):
+            if 0 <= e + k < len(c) and rng.random() < 0.5:
+                noisy[e + k] = 1 - noisy[e + k]
+    naive = 2 * np.pi * (np.diff(noisy) == 1).sum() / (len(c) * DT)
+    assert naive > 1.4 * omega  # naive counting is badly inflated
+    assert metrics.gait_frequency(noisy[:, None], DT) == pytest.approx(omega, rel=0.05)
+
+
+def test_no_steps_and_partial_cycles():
+    assert metrics.gait_frequency(np.ones((500, 2)), DT) == 0.0
+    one = np.zeros((500, 1))
+    one[200:] = 1
+    assert metrics.gait_frequency(one, DT) == 0.0
+    # the first/last partial cycles do not bias the rate
+    c = square_train(10.0, 333, phase=2.0)[:, None]
+    assert metrics.gait_frequency(c, DT) == pytest.approx(10.0, rel=0.03)
+
+
+def test_relative_swing_filter_removes_bounces():
+    c = square_train(10.0, 1000, duty=0.5)
+    bounced = c.copy()
+    stance_mid = [s + 8 for s in np.flatnonzero(np.diff(c) == 1) + 1 if s + 12 < len(c)]
+    for s in stance_mid:
+        bounced[s : s + 4] = 0  # a 4-step lift in the middle of each stance
+    assert metrics.gait_frequency(bounced[:, None], DT) > 15
+    assert metrics.gait_frequency(bounced[:, None], DT, rel_swing=0.6) == pytest.approx(10.0, rel=0.05)
+
+
+def test_bad_contacts():
+    with pytest.raises(CpgbenchError, match="shape"):
+        metrics.gait_frequency(np.zeros(10), DT)
+    with pytest.raises(CpgbenchError, match="0 and 1"):
+        metrics.gait_frequency(np.full((10, 2), 0.5), DT)
+    with pytest.raises(CpgbenchError, match="dt"):
+        metrics.gait_frequency(np.zeros((10, 2)), 0.0)
+
+
+def test_effort_summary():
+    tau = np.array([[1.0, -2.0], [3.0, 0.0]])
+    qd = np.array([[2.0, 1.0], [-1.0, 5.0]])
+    e = metrics.effort_summary(tau, qd, dt=0.5, distance=2.0, mass=1.0)
+    assert e["mean_abs_torque"] == pytest.approx(1.5)
+    assert e["mean_sq_torque"] == pytest.approx(3.5)
+    assert e["mean_power"] == pytest.approx((4.0 + 3.0) / 2)
+    assert e["cost_of_transport"] == pytest.approx(7.0 * 0.5 / (9.81 * 2.0))
