@@ -1,0 +1,1 @@
+"""The hand-designed baseline: a coupled-oscillator trot CPG tracked by PyBullet position control."""

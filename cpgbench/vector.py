@@ -1,0 +1,168 @@
+"""A vectorized env that scales on cores: N envs split over W worker processes, one round-trip per batch.
+
+:class:`BatchVectorEnv` follows gymnasium's ``VectorEnv`` interface with ``AutoresetMode.SAME_STEP``
+semantics: when an env terminates or truncates, ``step`` returns the *reset* observation for it, and the last
+observation of the finished episode in ``infos["final_obs"]`` (valid where ``infos["_final_obs"]``).  Nothing
+is dropped: the action given on the next step acts on the new episode.
+
+With ``workers=0`` the envs step in this process.  With W workers, each worker owns a contiguous share of
+the envs; actions and results (observations, rewards, flags, final observations and the instrumentation:
+reward terms, contacts, torques, x) travel through shared memory, and each worker gets one short pipe message
+per batch, not one per env.  ``tests/test_vector.py`` checks it against gymnasium's ``SyncVectorEnv``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from multiprocessing.connection import Connection
+
+import gymnasium
+import numpy as np
+
+from cpgbench.envs import REWARD_TERMS, make_env, robot_spec
+from cpgbench.executor import chunks
+
+_FIELDS = ("obs", "final_obs", "rew", "term", "trunc", "final", "contacts", "torque", "x") + REWARD_TERMS
+
+
+def _layout(n: int, obs_dim: int, act_dim: int, feet: int) -> dict[str, tuple[tuple[int, ...], str]]:
+    lay = {"act": ((n, act_dim), "d"), "obs": ((n, obs_dim), "f"), "final_obs": ((n, obs_dim), "f"),
+           "rew": ((n,), "d"), "term": ((n,), "d"), "trunc": ((n,), "d"), "final": ((n,), "d"),
+           "contacts": ((n, feet), "f"), "torque": ((n, act_dim), "d"), "x": ((n,), "d")}
+    lay.update({k: ((n,), "d") for k in REWARD_TERMS})
+    return lay
+
+
+def _views(raw: dict, lay: dict) -> dict[str, np.ndarray]:
+    dt = {"d": np.float64, "f": np.float32}
+    return {k: np.frombuffer(raw[k], dtype=dt[t]).reshape(shape) for k, (shape, t) in lay.items()}
+
+
+class _Batch:
+    """Steps a list of envs and writes results into the arrays ``buf`` (rows ``lo:hi``)."""
+
+    def __init__(self, env_id: str, env_kwargs: dict, lo: int, hi: int, buf: dict[str, np.ndarray]):
+        self.envs = [make_env(env_id, **env_kwargs) for _ in range(hi - lo)]
+        self.lo, self.hi, self.buf = lo, hi, buf
+
+    def reset(self, seeds: list[int | None]) -> None:
+        b = self.buf
+        for k, env in enumerate(self.envs):
+            i = self.lo + k
+            obs, info = env.reset(seed=seeds[i])
+            b["obs"][i] = obs
+            b["final"][i] = 0.0
+
+    def step(self) -> None:
+        b = self.buf
+        for k, env in enumerate(self.envs):
+            i = self.lo + k
+            obs, rew, term, trunc, info = env.step(b["act"][i])
+            b["rew"][i], b["term"][i], b["trunc"][i] = rew, term, trunc
+            for name in REWARD_TERMS:
+                b[name][i] = info[name]
+            b["contacts"][i], b["torque"][i], b["x"][i] = info["contacts"], info["torque"], info["x"]
+            if term or trunc:
+                b["final_obs"][i] = obs
+                b["final"][i] = 1.0
+                obs, _ = env.reset()
+            else:
+                b["final"][i] = 0.0
+            b["obs"][i] = obs
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+
+def _worker(conn: Connection, env_id: str, env_kwargs: dict, lo: int, hi: int, raw: dict, lay: dict) -> None:
+    batch = _Batch(env_id, env_kwargs, lo, hi, _views(raw, lay))
+    try:
+        while True:
+            cmd, arg = conn.recv()
+            if cmd == "step":
+                batch.step()
+            elif cmd == "reset":
+                batch.reset(arg)
+            elif cmd == "close":
+                break
+            conn.send(None)
+    except (EOFError, KeyboardInterrupt):
+        pass
+    finally:
+        batch.close()
+
+
+class BatchVectorEnv(gymnasium.vector.VectorEnv):
+    """``num_envs`` copies of ``make_env(env_id, **env_kwargs)`` over ``workers`` processes (0 = in-process)."""
+
+    def __init__(self, env_id: str, num_envs: int, workers: int = 0, **env_kwargs):
+        spec = robot_spec(env_id)
+        self.num_envs = int(num_envs)
+        self.env_id = env_id
+        probe = make_env(env_id, **env_kwargs)
+        self.single_observation_space = probe.observation_space
+        self.single_action_space = probe.action_space
+        probe.close()
+        self.observation_space = gymnasium.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gymnasium.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self.metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP}
+        self.workers = max(0, min(int(workers), self.num_envs))
+        lay = _layout(self.num_envs, spec.obs_dim, spec.action_dim, len(spec.foot_names))
+        ctx = mp.get_context("spawn")
+        raw = {k: ctx.RawArray(t, int(np.prod(shape))) for k, (shape, t) in lay.items()}
+        self._buf = _views(raw, lay)
+        self._procs, self._conns = [], []
+        if self.workers == 0:
+            self._local = _Batch(env_id, env_kwargs, 0, self.num_envs, self._buf)
+        else:
+            for part in chunks(list(range(self.num_envs)), self.workers):
+                parent, child = ctx.Pipe()
+                p = ctx.Process(target=_worker, args=(child, env_id, env_kwargs, part[0], part[-1] + 1, raw, lay),
+                                daemon=True)
+                p.start()
+                self._procs.append(p)
+                self._conns.append(parent)
+
+    def _call(self, cmd: str, arg=None) -> None:
+        if self.workers == 0:
+            self._local.step() if cmd == "step" else self._local.reset(arg)
+            return
+        for c in self._conns:
+            c.send((cmd, arg))
+        for c in self._conns:
+            c.recv()
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, int):
+            seeds = [seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+        self._call("reset", seeds)
+        return self._buf["obs"].copy(), {}
+
+    def step(self, actions):
+        self._buf["act"][:] = np.asarray(actions, dtype=np.float64).reshape(self._buf["act"].shape)
+        self._call("step")
+        b = self._buf
+        final = b["final"].astype(bool)
+        infos = {k: b[k].copy() for k in ("contacts", "torque", "x") + REWARD_TERMS}
+        infos["final_obs"] = b["final_obs"].copy()
+        infos["_final_obs"] = final
+        return b["obs"].copy(), b["rew"].copy(), b["term"].astype(bool), b["trunc"].astype(bool), infos
+
+    def close_extras(self, **kwargs) -> None:
+        if self.workers == 0:
+            self._local.close()
+            return
+        for c in self._conns:
+            try:
+                c.send(("close", None))
+            except (BrokenPipeError, OSError):
+                pass
+        for p in self._procs:
+            p.join(timeout=5)
+            if p.is_alive():
+                p.terminate()
