@@ -42,11 +42,15 @@ class _Batch:
     """Steps a list of envs and writes results into the arrays ``buf`` (rows ``lo:hi``)."""
 
     def __init__(self, env_id: str, env_kwargs: dict, lo: int, hi: int, buf: dict[str, np.ndarray]):
+        self.env_id, self.env_kwargs = env_id, env_kwargs
         self.envs = [make_env(env_id, **env_kwargs) for _ in range(hi - lo)]
         self.lo, self.hi, self.buf = lo, hi, buf
 
-    def reset(self, seeds: list[int | None]) -> None:
+    def reset(self, seeds: list[int | None], rebuild: bool = False) -> None:
         b = self.buf
+        if rebuild:  # fresh simulations: a reset of a used PyBullet env is not bit-identical to a new one's
+            self.close()
+            self.envs = [make_env(self.env_id, **self.env_kwargs) for _ in self.envs]
         for k, env in enumerate(self.envs):
             i = self.lo + k
             obs, info = env.reset(seed=seeds[i])
@@ -83,7 +87,7 @@ def _worker(conn: Connection, env_id: str, env_kwargs: dict, lo: int, hi: int, r
             if cmd == "step":
                 batch.step()
             elif cmd == "reset":
-                batch.reset(arg)
+                batch.reset(*arg)
             elif cmd == "close":
                 break
             conn.send(None)
@@ -126,7 +130,7 @@ class BatchVectorEnv(gymnasium.vector.VectorEnv):
 
     def _call(self, cmd: str, arg=None) -> None:
         if self.workers == 0:
-            self._local.step() if cmd == "step" else self._local.reset(arg)
+            self._local.step() if cmd == "step" else self._local.reset(*arg)
             return
         for c in self._conns:
             c.send((cmd, arg))
@@ -134,13 +138,15 @@ class BatchVectorEnv(gymnasium.vector.VectorEnv):
             c.recv()
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        """Reset every env (env i gets ``seed + i``).  ``options={"rebuild": True}`` first replaces every
+        simulation by a new one, so that the episodes that follow are bit-identical to a fresh process's."""
         if seed is None:
             seeds = [None] * self.num_envs
         elif isinstance(seed, int):
             seeds = [seed + i for i in range(self.num_envs)]
         else:
             seeds = list(seed)
-        self._call("reset", seeds)
+        self._call("reset", (seeds, bool((options or {}).get("rebuild", False))))
         return self._buf["obs"].copy(), {}
 
     def step(self, actions):

@@ -1,0 +1,101 @@
+"""The trainer's one frozen config, with Table 4.1 / 4.2 defaults, written into every checkpoint."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+from cpgbench.envs import robot_spec
+from cpgbench.errors import CpgbenchError, check_omega
+from cpgbench.oscillator import FORMS, R0
+
+VARIANTS = ("cvae", "vae", "mlp")
+RECIPES = ("thesis", "warmup-floor")
+
+# Table 4.2: (timesteps, beta, lambda) per env and representation variant
+TABLE_4_2 = {
+    ("AntBulletEnv-v0", "cvae"): (3_000_000, 10.0, 0.007),
+    ("AntBulletEnv-v0", "vae"): (3_500_000, 7.5, 0.007),
+    ("HalfCheetahBulletEnv-v0", "cvae"): (3_000_000, 2.5, 0.004),
+    ("HalfCheetahBulletEnv-v0", "vae"): (3_500_000, 2.5, 0.007),
+}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    env_id: str = "AntBulletEnv-v0"
+    variant: str = "cvae"
+    omegas: tuple[float, ...] = (10.0, 25.0)  # discrete uniform p(omega); empty when omega_range is set
+    omega_range: tuple[float, float] | None = None  # continuous uniform p(omega)
+    timesteps: int = 3_000_000
+    beta: float = 10.0  # intrinsic reward coefficient (Eq. 3.5)
+    lam: float = 0.007  # variational loss coefficient (Eq. 3.9)
+    sigma_o: float = 0.3  # prior std (Eq. 3.7); the thesis does not give it
+    oscillator: str = "thesis"
+    r0: float = R0
+    recipe: str = "thesis"
+    # PPO, Table 4.1
+    num_envs: int = 8
+    n_steps: int = 512  # per env per rollout: not given by the thesis (SB3's benchmark setting)
+    minibatches: int = 32
+    epochs: int = 10
+    lr: float = 5e-5
+    clip: float = 0.2
+    gae_lambda: float = 0.95
+    gamma: float = 0.99
+    vf_coef: float = 0.5
+    ent_coef: float = 0.0
+    max_grad_norm: float = 0.5
+    hidden: int = 256
+    value_hidden: int = 64
+    seed: int = 0
+    workers: int = 2  # env worker processes
+    checkpoint_every: int = 10  # updates; envs are re-seeded at each checkpoint so --resume is exact
+    # recipe "warmup-floor" (issue 6 prototype): intrinsic term / static floor, ramped in over the run
+    warmup_start: float = 0.2
+    warmup_end: float = 0.6
+
+    def __post_init__(self):
+        robot_spec(self.env_id)
+        if self.variant not in VARIANTS:
+            raise CpgbenchError(f"unknown variant {self.variant!r}; choose one of {', '.join(VARIANTS)}")
+        if self.oscillator not in FORMS:
+            raise CpgbenchError(f"unknown oscillator form {self.oscillator!r}; choose one of {', '.join(FORMS)}")
+        if self.recipe not in RECIPES:
+            raise CpgbenchError(f"unknown recipe {self.recipe!r}; choose one of {', '.join(RECIPES)}")
+        if self.omega_range is not None:
+            lo, hi = (check_omega(w) for w in self.omega_range)
+            if hi <= lo:
+                raise CpgbenchError(f"omega range must have low < high, got {self.omega_range}")
+        elif not self.omegas:
+            raise CpgbenchError("the omega list is empty: give --omegas or --omega-range")
+        else:
+            [check_omega(w) for w in self.omegas]
+        if (self.num_envs * self.n_steps) % self.minibatches:
+            raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
+        if self.timesteps < self.num_envs * self.n_steps:
+            raise CpgbenchError(f"timesteps must be >= one rollout ({self.num_envs * self.n_steps})")
+
+    @property
+    def omega_bounds(self) -> tuple[float, float]:
+        if self.omega_range is not None:
+            return float(self.omega_range[0]), float(self.omega_range[1])
+        return float(min(self.omegas)), float(max(self.omegas))
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_dict(d: dict) -> TrainConfig:
+        d = dict(d)
+        d["omegas"] = tuple(d.get("omegas", ()))
+        if d.get("omega_range") is not None:
+            d["omega_range"] = tuple(d["omega_range"])
+        fields = set(TrainConfig.__dataclass_fields__)
+        return TrainConfig(**{k: v for k, v in d.items() if k in fields})
+
+
+def table_defaults(env_id: str, variant: str, **overrides) -> TrainConfig:
+    """A config with Table 4.2's timesteps, beta and lambda for (env, variant); MLP uses the CVAE budget."""
+    steps, beta, lam = TABLE_4_2[(env_id, "cvae" if variant == "mlp" else variant)]
+    base = TrainConfig(env_id=env_id, variant=variant, timesteps=steps, beta=beta, lam=lam)
+    return replace(base, **overrides)

@@ -1,0 +1,123 @@
+"""Networks of thesis Sec. 3.1 / 4.1, beside their equations.
+
+- Representation model q(s_t | o_t, omega) (Eq. 3.2): diagonal Gaussian encoder, two tanh layers of 256,
+  encoded dimension = observation dimension; decoder p(o_t | s_t, omega) of the same size.  CVAE: omega (scaled
+  to [-1, 1] over the training range — raw 10..25 saturates tanh) goes through a tanh layer of width
+  2 x obs_dim whose output is appended to the encoder's and to the decoder's input (one such layer each).
+  VAE: no omega.
+- Vector field: s_hat_{t+1} = s_t + dt * V_omega(s_t), Eq. 2.1 pair by pair, one Euler step of the env's
+  control dt (:func:`cpgbench.oscillator.euler_step`, the project's own oscillator).
+- Policy pi(a_t | s_t, s_hat_{t+1}) (Eq. 3.4): two tanh layers of 256, Gaussian with a state-independent
+  log std (as in Stable-Baselines3; the thesis does not say).  The policy is fed the encoder *mean* mu_t as s_t
+  (deterministic control path, identical in training and evaluation).
+- Value: two tanh layers of 64 on the normalized observation and the scaled omega (the value does not share
+  the encoder; the thesis does not say).
+- MLP variant: a standard PPO actor-critic on the observation alone.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torch.distributions import Normal
+
+from cpgbench.oscillator import euler_step
+
+LOGSTD_MIN, LOGSTD_MAX = -6.0, 2.0
+
+
+def mlp(sizes: list[int], out_gain: float) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        lin = nn.Linear(sizes[i], sizes[i + 1])
+        last = i == len(sizes) - 2
+        nn.init.orthogonal_(lin.weight, out_gain if last else math.sqrt(2))
+        nn.init.zeros_(lin.bias)
+        layers.append(lin)
+        if not last:
+            layers.append(nn.Tanh())
+    return nn.Sequential(*layers)
+
+
+class RepresentationModel(nn.Module):
+    def __init__(self, obs_dim: int, conditional: bool, hidden: int = 256):
+        super().__init__()
+        self.conditional = conditional
+        c = 2 * obs_dim if conditional else 0
+        if conditional:
+            self.enc_omega = nn.Sequential(nn.Linear(1, c), nn.Tanh())
+            self.dec_omega = nn.Sequential(nn.Linear(1, c), nn.Tanh())
+        self.encoder = mlp([obs_dim + c, hidden, hidden, 2 * obs_dim], out_gain=1.0)
+        self.decoder = mlp([obs_dim + c, hidden, hidden, obs_dim], out_gain=1.0)
+        self.obs_dim = obs_dim
+
+    def encode(self, obs: torch.Tensor, w_scaled: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        x = torch.cat([obs, self.enc_omega(w_scaled)], -1) if self.conditional else obs
+        out = self.encoder(x)
+        mu, logstd = out[..., : self.obs_dim], out[..., self.obs_dim :]
+        return mu, logstd.clamp(LOGSTD_MIN, LOGSTD_MAX)
+
+    def decode(self, s: torch.Tensor, w_scaled: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([s, self.dec_omega(w_scaled)], -1) if self.conditional else s
+        return self.decoder(x)
+
+
+class Agent(nn.Module):
+    """Representation model (optional) + policy + value, for one variant."""
+
+    def __init__(self, obs_dim: int, act_dim: int, variant: str, dt: float, form: str, r0: float,
+                 omega_center: float, omega_half: float, hidden: int = 256, value_hidden: int = 64):
+        super().__init__()
+        self.variant, self.dt, self.form, self.r0 = variant, dt, form, r0
+        self.omega_center, self.omega_half = omega_center, omega_half
+        self.rep = RepresentationModel(obs_dim, variant == "cvae", hidden) if variant != "mlp" else None
+        pin = obs_dim if self.rep is None else 2 * obs_dim
+        vin = obs_dim if self.rep is None else obs_dim + 1
+        self.policy = mlp([pin, hidden, hidden, act_dim], out_gain=0.01)
+        self.log_std = nn.Parameter(torch.zeros(act_dim))
+        self.value_net = mlp([vin, value_hidden, value_hidden, 1], out_gain=1.0)
+
+    def scale_omega(self, omega: torch.Tensor) -> torch.Tensor:
+        return (omega - self.omega_center) / self.omega_half
+
+    def encode(self, obs: torch.Tensor, omega: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.rep.encode(obs, self.scale_omega(omega))
+
+    def predict(self, s: torch.Tensor, omega: torch.Tensor) -> torch.Tensor:
+        """s_hat_{t+1}: one Euler step of Eq. 2.1 from s_t (alpha = omega / 25)."""
+        return euler_step(s, omega, self.dt, r0=self.r0, form=self.form)
+
+    def policy_input(self, obs: torch.Tensor, omega: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        if self.rep is None:
+            return obs, None
+        mu, _ = self.encode(obs, omega)
+        return torch.cat([mu, self.predict(mu, omega)], -1), mu
+
+    def dist(self, obs: torch.Tensor, omega: torch.Tensor) -> tuple[Normal, torch.Tensor | None]:
+        x, mu = self.policy_input(obs, omega)
+        return Normal(self.policy(x), self.log_std.exp().expand(x.shape[0], -1)), mu
+
+    def value(self, obs: torch.Tensor, omega: torch.Tensor) -> torch.Tensor:
+        x = obs if self.rep is None else torch.cat([obs, self.scale_omega(omega)], -1)
+        return self.value_net(x).squeeze(-1)
+
+    def neg_elbo(self, obs, prev_obs, has_prev, omega, sigma_o: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Negative ELBO of Eq. 3.8 per sample, and its KL and reconstruction parts.
+
+        KL(q(s_t | o_t) || N(s_hat_t, sigma_o^2 I)) with s_hat_t = euler_step(mu(o_{t-1})): the Markov prior of
+        Eq. 3.7 built from the previous step's encoder *mean* (lower variance than a sample; gradients flow into
+        both steps' encodings).  At an episode's first step there is no previous state and no prior: the KL
+        is masked out (``has_prev = 0``), never taken across a reset.  The reconstruction term is the
+        unit-variance Gaussian log-likelihood (up to a constant) of o_t decoded from a *sample* of q.
+        """
+        mu, logstd = self.encode(obs, omega)
+        mu_prev, _ = self.encode(prev_obs, omega)
+        s_hat = self.predict(mu_prev, omega)
+        var = (2 * logstd).exp()
+        kl = (math.log(sigma_o) - logstd + (var + (mu - s_hat) ** 2) / (2 * sigma_o**2) - 0.5).sum(-1)
+        kl = kl * has_prev
+        s = mu + logstd.exp() * torch.randn_like(mu)
+        recon = 0.5 * ((self.rep.decode(s, self.scale_omega(omega)) - obs) ** 2).sum(-1)
+        return kl + recon, kl, recon

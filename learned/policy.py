@@ -1,0 +1,73 @@
+"""A trained policy as a :class:`cpgbench.controllers.Controller`: deterministic mean action, any omega."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from cpgbench.errors import check_omega
+from cpgbench.oscillator import cycle_frequency
+from learned.checkpoint import build_agent, load_checkpoint
+from learned.normalize import Normalizer
+
+
+class LearnedController:
+    control = "torque"
+
+    def __init__(self, path: str, env_id: str | None = None, variant: str | None = None,
+                 torque_scale: float = 1.0, name: str | None = None):
+        ck = load_checkpoint(path, env_id=env_id, variant=variant)
+        self.cfg = ck["config_obj"]
+        self.agent = build_agent(self.cfg)
+        self.agent.load_state_dict(ck["model"])
+        self.agent.eval()
+        self.norm = Normalizer(self.agent.policy[0].in_features if self.agent.rep is None
+                               else self.agent.rep.obs_dim, 1, self.cfg.gamma)
+        self.norm.load(ck["normalizer"])
+        self.env_id = self.cfg.env_id
+        self.path = path
+        self.provenance = ck.get("provenance", {})
+        self.timesteps = ck.get("timesteps")
+        self.torque_scale = torque_scale
+        self.name = name or f"{self.cfg.variant}"
+        self.omega = 10.0
+        self.last_state: np.ndarray | None = None
+
+    def env_kwargs(self) -> dict:
+        return {"control": "torque", "torque_scale": self.torque_scale}
+
+    def reset(self, omega: float, seed: int) -> None:
+        self.omega = check_omega(omega)
+        self.last_state = None
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        o = torch.as_tensor(self.norm.obs(obs[None]), dtype=torch.float32)
+        w = torch.tensor([[self.omega]], dtype=torch.float32)
+        x, mu = self.agent.policy_input(o, w)
+        self.last_state = None if mu is None else mu[0].numpy()
+        return self.agent.policy(x)[0].numpy()
+
+    def encode(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            o = torch.as_tensor(self.norm.obs(obs[None]), dtype=torch.float32)
+            return self.agent.encode(o, torch.tensor([[self.omega]], dtype=torch.float32))[0][0].numpy()
+
+    def cycle_omega(self, omega: float) -> float:
+        return cycle_frequency(omega, self.cfg.r0, self.cfg.oscillator)
+
+    def in_training_range(self, omega: float) -> bool:
+        lo, hi = self.cfg.omega_bounds
+        if self.cfg.omega_range is None and len(set(self.cfg.omegas)) == 1:
+            return omega == self.cfg.omegas[0]
+        return lo <= omega <= hi
+
+    def describe(self) -> dict:
+        return {"name": self.name, "file": self.path, "config": self.cfg.to_dict(), "timesteps": self.timesteps,
+                "provenance": self.provenance}
+
+    def __getstate__(self):
+        return self.__dict__
+
+    def __setstate__(self, d):
+        self.__dict__.update(d)

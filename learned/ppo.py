@@ -1,0 +1,78 @@
+"""The PPO update (clipped surrogate + value loss + lambda * negative ELBO), on a filled rollout buffer."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from learned.config import TrainConfig
+from learned.model import Agent
+
+
+@dataclass
+class Rollout:
+    """(T, N, ...) arrays of one rollout, as collected by :mod:`learned.trainer`."""
+
+    obs: np.ndarray
+    prev_obs: np.ndarray
+    has_prev: np.ndarray
+    omega: np.ndarray
+    actions: np.ndarray
+    logp: np.ndarray
+    values: np.ndarray
+    advantages: np.ndarray
+    returns: np.ndarray
+
+    def flat(self) -> dict[str, torch.Tensor]:
+        def f(x):
+            return torch.as_tensor(x.reshape(x.shape[0] * x.shape[1], *x.shape[2:]), dtype=torch.float32)
+
+        return {k: f(getattr(self, k)) for k in self.__dataclass_fields__}
+
+
+def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: TrainConfig,
+               gen: torch.Generator) -> dict[str, float]:
+    """``epochs`` passes of ``minibatches`` minibatches; returns mean losses and diagnostics."""
+    b = ro.flat()
+    n = b["obs"].shape[0]
+    mb = n // cfg.minibatches
+    use_elbo = agent.rep is not None and cfg.lam > 0
+    stats = {k: 0.0 for k in ("policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl",
+                              "clip_frac")}
+    count = 0
+    for _ in range(cfg.epochs):
+        perm = torch.randperm(n, generator=gen)
+        for i in range(cfg.minibatches):
+            idx = perm[i * mb : (i + 1) * mb]
+            obs, w = b["obs"][idx], b["omega"][idx]
+            dist, _ = agent.dist(obs, w)
+            logp = dist.log_prob(b["actions"][idx]).sum(-1)
+            ratio = (logp - b["logp"][idx]).exp()
+            adv = b["advantages"][idx]
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+            pg = -torch.min(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv).mean()
+            v_loss = ((agent.value(obs, w) - b["returns"][idx]) ** 2).mean()
+            ent = dist.entropy().sum(-1).mean()
+            loss = pg + cfg.vf_coef * v_loss - cfg.ent_coef * ent
+            if use_elbo:
+                ne, kl, rc = agent.neg_elbo(obs, b["prev_obs"][idx], b["has_prev"][idx], w, cfg.sigma_o)
+                loss = loss + cfg.lam * ne.mean()
+                with torch.no_grad():
+                    stats["neg_elbo"] += float(ne.mean())
+                    stats["kl"] += float(kl.sum() / b["has_prev"][idx].sum().clamp_min(1))
+                    stats["recon"] += float(rc.mean())
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+            opt.step()
+            with torch.no_grad():
+                lr = logp - b["logp"][idx]
+                stats["approx_kl"] += float(((lr.exp() - 1) - lr).mean())
+                stats["clip_frac"] += float(((ratio - 1).abs() > cfg.clip).float().mean())
+            stats["policy_loss"] += float(pg.detach())
+            stats["value_loss"] += float(v_loss.detach())
+            stats["entropy"] += float(ent.detach())
+            count += 1
+    return {k: v / count for k, v in stats.items()}

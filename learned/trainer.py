@@ -1,0 +1,277 @@
+"""The training loop: collect a rollout on the vector env, compute rewards (Eq. 3.5) and GAE, update (PPO +
+lambda * ELBO), log, checkpoint atomically, resume exactly.
+
+Per step t and env e (omega_e drawn from p(omega) at each episode start):
+
+    mu_t = E[q(s | o_t, omega)]      s_hat_{t+1} = mu_t + dt V_omega(mu_t)      a_t ~ pi(. | mu_t, s_hat_{t+1})
+    r_t = r^e_t + r^i_{t+1},  r^i_{t+1} = -beta || mu_{t+1} - s_hat_{t+1} ||^2              (Eq. 3.5)
+
+The intrinsic term credited to a_t compares the state it led to, s_{t+1} (the encoding of the *next*
+observation — at an episode end, of the final observation from ``infos["final_obs"]``), with the state the
+field predicted from s_t: it is Eq. 3.5's r^i_{t+1}, the one a_t can influence.  It uses encoder means
+(computed without gradient at collection time).  The total reward is normalized like VecNormalize does.
+
+Exact resume: at every checkpoint (every ``checkpoint_every`` updates) all envs are re-seeded from
+(seed, update) and start new episodes, in an uninterrupted run just as in a resumed one; the checkpoint holds
+weights, Adam state, normalizer statistics, counters and the torch RNG, so ``--resume`` continues bit-for-bit.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from cpgbench.envs import robot_spec
+from cpgbench.errors import CpgbenchError
+from cpgbench.io import provenance
+from cpgbench.vector import BatchVectorEnv
+from learned.checkpoint import build_agent, load_checkpoint, save_checkpoint
+from learned.config import TrainConfig
+from learned.gae import compute_gae
+from learned.normalize import Normalizer
+from learned.ppo import Rollout, ppo_update
+
+LOG_COLUMNS = ("update", "timesteps", "wall_s", "env_steps_per_s", "collect_s", "update_s", "ep_return",
+               "ep_length", "ep_progress", "intrinsic", "intrinsic_weight", "policy_loss", "value_loss",
+               "entropy", "neg_elbo", "kl", "recon", "approx_kl", "clip_frac")
+
+
+def sample_omegas(cfg: TrainConfig, rng: np.random.Generator, n: int) -> np.ndarray:
+    if cfg.omega_range is not None:
+        return rng.uniform(cfg.omega_range[0], cfg.omega_range[1], n)
+    return rng.choice(np.array(cfg.omegas, dtype=float), n)
+
+
+def static_floor(cfg: TrainConfig, omega: np.ndarray, n_pairs: int, dt: float) -> np.ndarray:
+    """Intrinsic penalty per unit beta paid by a non-rotating encoder: n_pairs * (dt * tangential speed)^2."""
+    speed = omega if cfg.oscillator == "thesis" else omega * cfg.r0
+    return n_pairs * (dt * speed) ** 2
+
+
+def intrinsic_weight(cfg: TrainConfig, progress: float) -> float:
+    if cfg.recipe == "thesis":
+        return 1.0
+    return float(np.clip((progress - cfg.warmup_start) / max(cfg.warmup_end - cfg.warmup_start, 1e-9), 0.0, 1.0))
+
+
+class Trainer:
+    def __init__(self, cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True):
+        self.cfg, self.out, self.show = cfg, out, progress
+        self.ckpt_path = os.path.join(out, "checkpoint.pt")
+        spec = robot_spec(cfg.env_id)
+        self.obs_dim, self.act_dim = spec.obs_dim, spec.action_dim
+        self.update_i, self.timesteps, self.wall = 0, 0, 0.0
+        self.ep_stats: list[tuple[float, int, float]] = []
+        torch.set_num_threads(1)  # small networks: threads cost more than they give next to env workers
+        torch.manual_seed(cfg.seed)
+        self.agent = build_agent(cfg)
+        self.opt = torch.optim.Adam(self.agent.parameters(), lr=cfg.lr, eps=1e-5)
+        self.norm = Normalizer(self.obs_dim, cfg.num_envs, cfg.gamma)
+        self.gen = torch.Generator().manual_seed(cfg.seed)
+        if resume:
+            if not os.path.exists(self.ckpt_path):
+                raise CpgbenchError(f"--resume: no checkpoint at {self.ckpt_path}")
+            ck = load_checkpoint(self.ckpt_path, expect=cfg)
+            self.agent.load_state_dict(ck["model"])
+            self.opt.load_state_dict(ck["optimizer"])
+            self.norm.load(ck["normalizer"])
+            self.update_i, self.timesteps, self.wall = ck["update"], ck["timesteps"], ck["wall_s"]
+            torch.set_rng_state(ck["torch_rng"])
+            self.gen.set_state(ck["gen_rng"])
+            self.ep_stats = [tuple(x) for x in ck.get("ep_stats", [])]
+        os.makedirs(out, exist_ok=True)
+        self.envs = BatchVectorEnv(cfg.env_id, cfg.num_envs, workers=cfg.workers)
+        self.dt = 0.0165
+        self._rows: list[dict] = self._read_log() if resume else []
+
+    # ------------------------------------------------------------------ episode starts
+    def _start_segment(self) -> None:
+        """Re-seed every env and draw fresh omegas: done at the start and after every checkpoint."""
+        seg_seed = self.cfg.seed * 1_000_003 + self.update_i
+        self.rng = np.random.default_rng(seg_seed)
+        obs, _ = self.envs.reset(seed=[seg_seed * 16 + i for i in range(self.cfg.num_envs)],
+                                 options={"rebuild": self.update_i > 0})
+        self.nobs = self.norm.obs(obs, update=True)
+        self.omega = sample_omegas(self.cfg, self.rng, self.cfg.num_envs)
+        self.has_prev = np.zeros(self.cfg.num_envs)
+        self.prev_nobs = np.zeros((self.cfg.num_envs, self.obs_dim))
+        self.norm.returns[:] = 0.0
+        self.ep_ret = np.zeros(self.cfg.num_envs)
+        self.ep_prog = np.zeros(self.cfg.num_envs)
+        self.ep_len = np.zeros(self.cfg.num_envs, dtype=int)
+
+    # ------------------------------------------------------------------ collect
+    @torch.no_grad()
+    def collect(self) -> tuple[Rollout, dict]:
+        cfg, N, T = self.cfg, self.cfg.num_envs, self.cfg.n_steps
+        buf = {k: np.zeros((T, N) + s) for k, s in (
+            ("obs", (self.obs_dim,)), ("prev_obs", (self.obs_dim,)), ("has_prev", ()), ("omega", (1,)),
+            ("actions", (self.act_dim,)), ("logp", ()), ("values", ()), ("rewards", ()), ("dones", ()),
+            ("terminated", ()), ("final_values", ()))}
+        n_pairs = self.obs_dim // 2
+        w_int = intrinsic_weight(cfg, self.timesteps / cfg.timesteps)
+        intr_sum = 0.0
+        nobs = self.nobs
+        for t in range(T):
+            o = torch.as_tensor(nobs, dtype=torch.float32)
+            w = torch.as_tensor(self.omega[:, None], dtype=torch.float32)
+            dist, mu = self.agent.dist(o, w)
+            a = dist.sample()
+            logp = dist.log_prob(a).sum(-1)
+            v = self.agent.value(o, w)
+            raw_obs, r_e, term, trunc, info = self.envs.step(a.numpy())
+            if not np.all(np.isfinite(raw_obs)):
+                raise CpgbenchError(f"non-finite observation in the rollout at update {self.update_i}, step {t}")
+            done = term | trunc
+            nobs_next = self.norm.obs(raw_obs, update=True)
+            reward = r_e.copy()
+            if self.agent.rep is not None and cfg.beta > 0:
+                # encoding of the state each action led to: the final observation where an episode ended
+                target = nobs_next.copy()
+                if done.any():
+                    target[done] = self.norm.obs(info["final_obs"][done])
+                mu_next, _ = self.agent.encode(torch.as_tensor(target, dtype=torch.float32), w)
+                d2 = ((mu_next - self.agent.predict(mu, w)) ** 2).sum(-1).numpy()
+                if cfg.recipe == "thesis":
+                    r_i = -cfg.beta * d2
+                else:
+                    r_i = -cfg.beta * w_int * d2 / static_floor(cfg, self.omega, n_pairs, self.dt)
+                reward = reward + r_i
+                intr_sum += float(r_i.mean())
+            final_v = np.zeros(N)
+            if trunc.any():
+                fo = torch.as_tensor(self.norm.obs(info["final_obs"][trunc]), dtype=torch.float32)
+                final_v[trunc] = self.agent.value(fo, w[torch.as_tensor(trunc)]).numpy()
+            buf["obs"][t], buf["prev_obs"][t], buf["has_prev"][t] = nobs, self.prev_nobs, self.has_prev
+            buf["omega"][t, :, 0] = self.omega
+            buf["actions"][t], buf["logp"][t], buf["values"][t] = a.numpy(), logp.numpy(), v.numpy()
+            buf["rewards"][t] = self.norm.reward(reward, done)
+            buf["dones"][t], buf["terminated"][t], buf["final_values"][t] = done, term, final_v
+            self.ep_ret += r_e
+            self.ep_prog += info["progress"]
+            self.ep_len += 1
+            for e in np.flatnonzero(done):
+                self.ep_stats.append((float(self.ep_ret[e]), int(self.ep_len[e]), float(self.ep_prog[e])))
+            self.ep_ret[done], self.ep_prog[done], self.ep_len[done] = 0.0, 0.0, 0
+            # next step: the previous state is this step's, except where a new episode began
+            self.prev_nobs = np.where(done[:, None], 0.0, nobs)
+            self.has_prev = np.where(done, 0.0, 1.0)
+            if done.any():
+                self.omega[done] = sample_omegas(cfg, self.rng, int(done.sum()))
+            nobs = nobs_next
+        self.nobs = nobs
+        o = torch.as_tensor(nobs, dtype=torch.float32)
+        last_v = self.agent.value(o, torch.as_tensor(self.omega[:, None], dtype=torch.float32)).numpy()
+        adv, ret = compute_gae(buf["rewards"], buf["values"], last_v, buf["dones"], buf["terminated"],
+                               buf["final_values"], cfg.gamma, cfg.gae_lambda)
+        ro = Rollout(buf["obs"], buf["prev_obs"], buf["has_prev"], buf["omega"], buf["actions"], buf["logp"],
+                     buf["values"], adv, ret)
+        return ro, {"intrinsic": intr_sum / T, "intrinsic_weight": w_int}
+
+    # ------------------------------------------------------------------ loop
+    def train(self) -> dict:
+        cfg = self.cfg
+        n_updates = cfg.timesteps // (cfg.num_envs * cfg.n_steps)
+        self._start_segment()
+        bar = tqdm(total=n_updates, initial=self.update_i, desc=f"{cfg.variant} {cfg.env_id}", unit="upd",
+                   disable=not self.show)
+        t_run = time.time() - self.wall
+        try:
+            while self.update_i < n_updates:
+                t0 = time.time()
+                ro, extra = self.collect()
+                t1 = time.time()
+                stats = ppo_update(self.agent, self.opt, ro, cfg, self.gen)
+                t2 = time.time()
+                self.update_i += 1
+                self.timesteps += cfg.num_envs * cfg.n_steps
+                self.wall = time.time() - t_run
+                recent = self.ep_stats[-100:]
+                row = {"update": self.update_i, "timesteps": self.timesteps, "wall_s": round(self.wall, 2),
+                       "env_steps_per_s": round(cfg.num_envs * cfg.n_steps / (t2 - t0), 1),
+                       "collect_s": round(t1 - t0, 3), "update_s": round(t2 - t1, 3),
+                       "ep_return": float(np.mean([r for r, _, _ in recent])) if recent else float("nan"),
+                       "ep_length": float(np.mean([n for _, n, _ in recent])) if recent else float("nan"),
+                       "ep_progress": float(np.mean([p for _, _, p in recent])) if recent else float("nan"),
+                       **extra, **stats}
+                self._rows.append(row)
+                bar.set_postfix(ret=f"{row['ep_return']:.0f}", sps=f"{row['env_steps_per_s']:.0f}",
+                                intr=f"{extra['intrinsic']:.2f}", elbo=f"{stats['neg_elbo']:.1f}",
+                                kl=f"{stats['kl']:.2f}")
+                bar.update(1)
+                if self.update_i % cfg.checkpoint_every == 0 or self.update_i == n_updates:
+                    self.save()
+                    if self.update_i < n_updates:
+                        self._start_segment()
+        finally:
+            bar.close()
+            self.envs.close()
+        self.plot()
+        return self._rows[-1] if self._rows else {}
+
+    def save(self) -> None:
+        prov = provenance(seed=self.cfg.seed, timesteps=self.timesteps, wall_time_s=round(self.wall, 1),
+                          env_steps_per_s=round(self.timesteps / max(self.wall, 1e-9), 1))
+        save_checkpoint(self.ckpt_path, {
+            "model": self.agent.state_dict(), "optimizer": self.opt.state_dict(), "normalizer": self.norm.state(),
+            "config": self.cfg.to_dict(), "update": self.update_i, "timesteps": self.timesteps,
+            "wall_s": self.wall, "torch_rng": torch.get_rng_state(), "gen_rng": self.gen.get_state(),
+            "ep_stats": [list(x) for x in self.ep_stats[-100:]], "provenance": prov,
+        })
+        self._write_log()
+
+    def _write_log(self) -> None:
+        path = os.path.join(self.out, "progress.csv")
+        with open(path + ".tmp", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=LOG_COLUMNS, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(self._rows)
+        os.replace(path + ".tmp", path)
+
+    def _read_log(self) -> list[dict]:
+        path = os.path.join(self.out, "progress.csv")
+        if not os.path.exists(path):
+            return []
+        with open(path) as f:
+            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        return [r for r in rows if r["update"] <= self.update_i]
+
+    def plot(self) -> None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        if not self._rows:
+            return
+        x = [r["timesteps"] for r in self._rows]
+        fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+        axes[0].plot(x, [r["ep_return"] for r in self._rows])
+        axes[0].set_title("mean extrinsic episode return (last 100)")
+        axes[1].plot(x, [r["intrinsic"] for r in self._rows])
+        axes[1].set_title("mean intrinsic reward per step")
+        axes[2].plot(x, [r["neg_elbo"] for r in self._rows], label="-ELBO")
+        axes[2].plot(x, [r["kl"] for r in self._rows], label="KL")
+        axes[2].legend()
+        for ax in axes:
+            ax.set_xlabel("env steps")
+        fig.suptitle(f"{self.cfg.variant} on {self.cfg.env_id}, p(omega)="
+                     f"{self.cfg.omega_range or self.cfg.omegas}, beta={self.cfg.beta}, lambda={self.cfg.lam}")
+        fig.tight_layout()
+        path = os.path.join(self.out, "curve.png")
+        fig.savefig(path + ".tmp.png", dpi=100)
+        plt.close(fig)
+        os.replace(path + ".tmp.png", path)
+
+
+def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True) -> dict:
+    return Trainer(cfg, out, resume=resume, progress=progress).train()
+
+
+__all__ = ["Trainer", "train", "replace"]

@@ -1,0 +1,61 @@
+#!/usr/bin/env python
+"""Train the learned CPG-like policy (thesis Ch. 3) or the plain MLP reference with PPO."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _cli import run  # noqa: E402
+
+
+def main() -> None:
+    from cpgbench.envs import SUPPORTED_ENVS
+    from learned.config import RECIPES, VARIANTS, TrainConfig, table_defaults
+    from learned.trainer import train
+
+    d = TrainConfig()
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--env", default=d.env_id, help=f"one of {', '.join(SUPPORTED_ENVS)}")
+    ap.add_argument("--variant", choices=VARIANTS, default=d.variant)
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--omegas", type=float, nargs="*", default=None, help="discrete uniform p(omega)")
+    g.add_argument("--omega-range", type=float, nargs=2, default=None, metavar=("LO", "HI"))
+    ap.add_argument("--timesteps", type=int, default=None, help="default: Table 4.2")
+    ap.add_argument("--beta", type=float, default=None, help="default: Table 4.2")
+    ap.add_argument("--lam", type=float, default=None, help="default: Table 4.2")
+    ap.add_argument("--sigma-o", type=float, default=d.sigma_o)
+    ap.add_argument("--oscillator", choices=["thesis", "angular"], default=d.oscillator)
+    ap.add_argument("--recipe", choices=RECIPES, default=d.recipe)
+    ap.add_argument("--lr", type=float, default=d.lr)
+    ap.add_argument("--n-steps", type=int, default=d.n_steps)
+    ap.add_argument("--num-envs", type=int, default=d.num_envs)
+    ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
+    ap.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
+    ap.add_argument("--seed", type=int, default=d.seed)
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--resume", action="store_true")
+    a = ap.parse_args()
+    over = {"sigma_o": a.sigma_o, "oscillator": a.oscillator, "recipe": a.recipe, "lr": a.lr, "n_steps": a.n_steps,
+            "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed}
+    if a.omega_range is not None:
+        over.update(omega_range=tuple(a.omega_range), omegas=())
+    elif a.omegas is not None:
+        over["omegas"] = tuple(a.omegas)
+    for k in ("timesteps", "beta", "lam"):
+        if getattr(a, k) is not None:
+            over[k] = getattr(a, k)
+    from cpgbench.envs import robot_spec
+
+    robot_spec(a.env)
+    cfg = table_defaults(a.env, a.variant, **over)
+    out = a.out or os.path.join("runs", f"{a.env.split('Bullet')[0].lower()}-{a.variant}-s{a.seed}")
+    last = train(cfg, out, resume=a.resume)
+    print(f"done: {last.get('timesteps')} steps, mean return {last.get('ep_return', float('nan')):.1f}; "
+          f"wrote {os.path.join(out, 'checkpoint.pt')}")
+
+
+if __name__ == "__main__":
+    run(main)

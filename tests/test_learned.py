@@ -1,0 +1,83 @@
+import numpy as np
+import pytest
+import torch
+
+from cpgbench.errors import CpgbenchError
+from cpgbench.evaluator import evaluate
+from cpgbench.oscillator import euler_step
+from learned.checkpoint import build_agent, load_checkpoint
+from learned.config import TrainConfig
+from learned.policy import LearnedController
+from learned.trainer import static_floor, train
+
+TINY = dict(num_envs=2, n_steps=64, minibatches=4, epochs=2, workers=0, checkpoint_every=2)
+
+
+@pytest.mark.parametrize("form", ["thesis", "angular"])
+def test_model_vector_field_is_the_project_oscillator(form):
+    cfg = TrainConfig(oscillator=form, **TINY, timesteps=1024)
+    agent = build_agent(cfg)
+    s = torch.randn(5, 28)
+    w = torch.tensor([[10.0], [12.0], [15.0], [20.0], [25.0]])
+    ref = np.stack([euler_step(s[i].numpy().astype(float), float(w[i]), 0.0165, form=form) for i in range(5)])
+    np.testing.assert_allclose(agent.predict(s, w).numpy(), ref, rtol=1e-5, atol=1e-5)
+
+
+def test_kl_matches_closed_form_and_is_masked_at_resets():
+    cfg = TrainConfig(**TINY, timesteps=1024)
+    agent = build_agent(cfg)
+    obs, prev = torch.randn(3, 28), torch.randn(3, 28)
+    w = torch.full((3, 1), 10.0)
+    has_prev = torch.tensor([1.0, 1.0, 0.0])
+    _, kl, _ = agent.neg_elbo(obs, prev, has_prev, w, sigma_o=0.3)
+    mu, logstd = agent.encode(obs, w)
+    s_hat = agent.predict(agent.encode(prev, w)[0], w)
+    q = torch.distributions.Normal(mu, logstd.exp())
+    p = torch.distributions.Normal(s_hat, torch.full_like(s_hat, 0.3))
+    ref = torch.distributions.kl_divergence(q, p).sum(-1) * has_prev
+    torch.testing.assert_close(kl, ref, rtol=1e-4, atol=1e-4)
+    assert kl[2] == 0
+
+
+def test_static_floor_is_the_penalty_of_a_static_state():
+    cfg = TrainConfig(**TINY, timesteps=1024)
+    s = np.full(28, 2.4 / np.sqrt(2))  # every pair on the limit cycle
+    pred = euler_step(s, 10.0, 0.0165)
+    d2 = ((s - pred) ** 2).sum()  # a state that does not move is off by the field's step
+    assert d2 == pytest.approx(static_floor(cfg, np.array(10.0), 14, 0.0165), rel=1e-6)
+
+
+def test_bad_configs():
+    with pytest.raises(CpgbenchError, match="empty"):
+        TrainConfig(omegas=())
+    with pytest.raises(CpgbenchError, match="omega"):
+        TrainConfig(omegas=(0.0,))
+    with pytest.raises(CpgbenchError, match="variant"):
+        TrainConfig(variant="gan")
+    with pytest.raises(CpgbenchError, match="not found"):
+        load_checkpoint("/nonexistent/checkpoint.pt")
+
+
+@pytest.mark.slow
+def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluates(tmp_path):
+    cfg = TrainConfig(variant="cvae", timesteps=4 * 128, **TINY)
+    full = tmp_path / "full"
+    train(cfg, str(full), progress=False)
+    # the same run, stopped after 2 updates (one checkpoint) and resumed
+    half = tmp_path / "half"
+    from dataclasses import replace
+    train(replace(cfg, timesteps=2 * 128), str(half), progress=False)
+    train(cfg, str(half), resume=True, progress=False)
+    a = torch.load(full / "checkpoint.pt", weights_only=True)
+    b = torch.load(half / "checkpoint.pt", weights_only=True)
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
+    assert a["timesteps"] == b["timesteps"] == 512
+    assert (full / "progress.csv").exists() and (full / "curve.png").exists()
+    ctrl = LearnedController(str(full / "checkpoint.pt"))
+    recs = evaluate(ctrl, [10.0, 17.5], seeds=[0], steps=50)
+    assert len(recs) == 2 and all(np.isfinite(r["total_return"]) for r in recs)
+    with pytest.raises(CpgbenchError, match="not HalfCheetah"):
+        LearnedController(str(full / "checkpoint.pt"), env_id="HalfCheetahBulletEnv-v0")
+    with pytest.raises(CpgbenchError, match="mlp"):
+        LearnedController(str(full / "checkpoint.pt"), variant="mlp")
