@@ -27,6 +27,7 @@ quantity that plays the role of the stock's action there.
 from __future__ import annotations
 
 import importlib
+import math
 
 import gymnasium
 import numpy as np
@@ -144,6 +145,14 @@ class LocomotionEnv(gymnasium.Env):
                 static.append(part.current_position())
         self._part_kinds = kinds
         self._static_xyz = np.array(static).reshape(-1, 3)
+        # the parts' xyz rows, filled by fancy indexing on the hot path
+        self._xyz = np.zeros((len(kinds), 3))
+        self._link_rows = np.array([n for n, (k, _) in enumerate(kinds) if k == 0], dtype=int)
+        self._link_order = np.array([i for k, i in kinds if k == 0], dtype=int)
+        self._base_rows = np.array([n for n, (k, _) in enumerate(kinds) if k == 1], dtype=int)
+        for n, (k, i) in enumerate(kinds):
+            if k == 2:
+                self._xyz[n] = self._static_xyz[i]
         tb = r.robot_body.bodyPartIndex
         self._torso_link = self._part_links.index(tb) if tb >= 0 else -1
         if tb >= 0 and tb not in self._part_links:  # pragma: no cover - both robots list the torso as a part
@@ -196,24 +205,26 @@ class LocomotionEnv(gymnasium.Env):
         torso_is_link = self._torso_link >= 0
         ls = p.getLinkStates(body, self._part_links, computeLinkVelocity=1 if torso_is_link else 0)
         base_pos, base_orn = p.getBasePositionAndOrientation(body)
-        xyz = np.empty((len(self._part_kinds), 3))
-        for n, (kind, i) in enumerate(self._part_kinds):
-            xyz[n] = ls[i][0] if kind == 0 else (base_pos if kind == 1 else self._static_xyz[i])
+        xyz = self._xyz
+        xyz[self._link_rows] = [ls[i][0] for i in self._link_order]
+        if len(self._base_rows):
+            xyz[self._base_rows] = base_pos
         if torso_is_link:
             tpos, torn, speed = ls[self._torso_link][0], ls[self._torso_link][1], ls[self._torso_link][6]
         else:
             tpos, torn = base_pos, base_orn
             speed = p.getBaseVelocity(body)[0]
-        bx, by, bz = xyz[:, 0].mean(), xyz[:, 1].mean(), tpos[2]
+        mean = xyz.mean(axis=0)
+        bx, by, bz = mean[0], mean[1], tpos[2]
         roll, pitch, yaw = p.getEulerFromQuaternion(torn)
         st = self.stock
-        theta = np.arctan2(st.walk_target_y - by, st.walk_target_x - bx)
-        dist = np.linalg.norm([st.walk_target_y - by, st.walk_target_x - bx])
-        angle = theta - yaw
-        c, s = np.cos(-yaw), np.sin(-yaw)
-        vx, vy, vz = np.dot(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]), np.asarray(speed))
+        dy, dx = st.walk_target_y - by, st.walk_target_x - bx
+        angle = math.atan2(dy, dx) - yaw
+        dist = math.sqrt(dy * dy + dx * dx)
+        c, s = math.cos(-yaw), math.sin(-yaw)
+        vx, vy, vz = c * speed[0] - s * speed[1], s * speed[0] + c * speed[1], speed[2]
         more = np.array(
-            [bz - self._initial_z, np.sin(angle), np.cos(angle), 0.3 * vx, 0.3 * vy, 0.3 * vz, roll, pitch],
+            [bz - self._initial_z, math.sin(angle), math.cos(angle), 0.3 * vx, 0.3 * vy, 0.3 * vz, roll, pitch],
             dtype=np.float32,
         )
         state = np.clip(np.concatenate([more, j, self._feet]), -5, +5)

@@ -24,7 +24,7 @@ COLUMNS = (
     "controller", "env", "omega", "seed", "steps", "progress_return", "total_return", "mean_abs_torque",
     "mean_sq_torque", "mean_power", "cycle_omega", "observed_omega", "duty_factor", "distance_x", "fell",
     "episode_steps", "cost_of_transport", "alive_return", "electricity_return", "joints_at_limit_return",
-    "position_gain", "torque_scale",
+    "position_gain", "torque_scale", "touchdown_omega", "stepping_limbs",
 )
 
 
@@ -86,7 +86,9 @@ def run_episode(task: EpisodeTask) -> dict:
             "steps": int(task.steps), "progress_return": sums["progress"], "total_return": total,
             **{k: effort[k] for k in ("mean_abs_torque", "mean_sq_torque", "mean_power")},
             "cycle_omega": float(ctrl.cycle_omega(task.omega)),
-            "observed_omega": metrics.gait_frequency(c, dt) if n > 1 else 0.0,
+            "observed_omega": metrics.stride_frequency(c, dt) if n > 1 else 0.0,
+            "touchdown_omega": metrics.gait_frequency(c, dt) if n > 1 else 0.0,
+            "stepping_limbs": int((metrics.limb_stride_frequencies(c, dt) > 0).sum()) if n > 1 else 0,
             "duty_factor": metrics.duty_factor(c) if n > 0 else float("nan"),
             "distance_x": float(distance), "fell": bool(fell), "episode_steps": n,
             "cost_of_transport": effort["cost_of_transport"], "alive_return": sums["alive"],

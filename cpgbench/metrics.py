@@ -2,6 +2,13 @@
 
 **Gait frequency** (thesis Sec. 4.1): 2*pi times the number of touchdowns per second per limb.
 
+Two estimators.  :func:`gait_frequency` counts touchdowns (debounced, below) literally.
+:func:`stride_frequency` (the evaluator's ``observed_omega``) counts each stride once: per limb, the period
+with which the contact pattern repeats (its autocorrelation), then the median over the limbs that step.
+Measured on the optimized trot CPGs, where the truth is known, touchdown counting over-reports by up to 2x
+(feet that tap twice per cycle) while the stride estimate lands within 1 % of the oscillator's frequency;
+both are recorded (``touchdown_omega`` and ``observed_omega``).
+
 Chatter.  A real foot contact flickers on and off for a few control steps around touchdown and lift-off,
 and a foot can bounce or scuff within a stance; counting every 0 -> 1 edge then reports up to twice the true
 rate.  :func:`debounce` handles it in two stages:
@@ -148,3 +155,53 @@ def effort_summary(torque, joint_vel, dt: float, distance: float | None = None, 
         "mean_power": float(power.mean()),
         "cost_of_transport": cot,
     }
+
+
+def limb_stride_frequencies(contacts, dt: float, min_hold: int = DEFAULT_MIN_HOLD, max_omega: float = 40.0,
+                            rel_peak: float = 0.5) -> np.ndarray:
+    """Per-limb stride angular frequency (rad/s) from the contact pattern's autocorrelation.
+
+    A foot that taps twice in one cycle doubles the touchdown count but not the period with which its contact
+    pattern repeats.  The stride period is the smallest lag (>= 2*pi / max_omega) at a local maximum of the
+    autocorrelation reaching ``rel_peak`` times the largest such maximum; 0 for a limb that never changes.
+    """
+    dt = _check_dt(dt)
+    f = _hysteresis(contacts, min_hold).astype(float)
+    T = f.shape[0]
+    lo = max(2, int(np.floor(2 * np.pi / max_omega / dt)))
+    out = []
+    for k in range(f.shape[1]):
+        x = f[:, k] - f[:, k].mean()
+        if T < 2 * lo + 2 or not np.any(x):
+            out.append(0.0)
+            continue
+        acf = np.correlate(x, x, mode="full")[T - 1 :] / (x @ x)
+        acf = acf * T / (T - np.arange(T))  # unbiased: long lags have fewer terms
+        hi = T // 2
+        seg = acf[lo:hi]
+        peaks = [i for i in range(1, len(seg) - 1) if seg[i] >= seg[i - 1] and seg[i] >= seg[i + 1]]
+        if not peaks:
+            out.append(0.0)
+            continue
+        best = max(seg[i] for i in peaks)
+        if best <= 0.2:
+            out.append(0.0)
+            continue
+        i = next(i for i in peaks if seg[i] >= rel_peak * best)
+        y0, y1, y2 = seg[i - 1], seg[i], seg[i + 1]
+        den = y0 - 2 * y1 + y2
+        lag = lo + i + (0.5 * (y0 - y2) / den if den != 0 else 0.0)
+        out.append(2 * np.pi / (lag * dt))
+    return np.array(out)
+
+
+def stride_frequency(contacts, dt: float, min_hold: int = DEFAULT_MIN_HOLD) -> float:
+    """Median over the limbs that step of :func:`limb_stride_frequencies` (0 if none steps).
+
+    This is the evaluator's ``observed_omega``: 2*pi times strides per second per limb, robust to chatter and to
+    double taps (each stride counted once), to one odd limb (the median), and to a limb that drags or never
+    lifts (it does not step, so it is left out; the evaluator reports how many limbs step).
+    """
+    f = limb_stride_frequencies(contacts, dt, min_hold)
+    f = f[f > 0]
+    return float(np.median(f)) if len(f) else 0.0

@@ -71,3 +71,17 @@ def test_effort_summary():
     assert e["mean_sq_torque"] == pytest.approx(3.5)
     assert e["mean_power"] == pytest.approx((4.0 + 3.0) / 2)
     assert e["cost_of_transport"] == pytest.approx(7.0 * 0.5 / (9.81 * 2.0))
+
+
+def test_stride_frequency_counts_double_taps_once():
+    c = square_train(10.0, 1000, duty=0.5)
+    tapped = c.copy()
+    for s in np.flatnonzero(np.diff(c) == 1) + 1:
+        if s + 12 < len(c):
+            tapped[s + 6 : s + 10] = 0  # the foot lifts for 4 steps mid-stance: a second touchdown per cycle
+    both = np.column_stack([tapped, square_train(10.0, 1000, phase=2.0), square_train(10.0, 1000, phase=4.0)])
+    assert metrics.gait_frequency(tapped[:, None], DT) > 18  # literal touchdown counting doubles it
+    assert metrics.stride_frequency(both, DT) == pytest.approx(10.0, rel=0.02)
+    dragging = np.column_stack([both, np.ones(1000)])  # a limb that never lifts does not step
+    assert metrics.stride_frequency(dragging, DT) == pytest.approx(10.0, rel=0.02)
+    assert metrics.stride_frequency(np.ones((300, 2)), DT) == 0.0
