@@ -45,7 +45,7 @@ class OptimizeConfig:
     reset_seeds: tuple[int, ...] = (0, 1)
     steps: int = 1000
     popsize: int = 12
-    generations: int = 40
+    generations: int = 30
     sigma0: float = 0.2
     seed: int = 1
     cpg: CPGConfig = field(default_factory=CPGConfig)

@@ -26,8 +26,11 @@ quantity that plays the role of the stock's action there.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import math
+import os
+import sys
 
 import gymnasium
 import numpy as np
@@ -51,6 +54,24 @@ def robot_spec(env_id: str) -> RobotSpec:
     if env_id not in ROBOTS:
         raise CpgbenchError(f"unknown env {env_id!r}; supported envs: {', '.join(SUPPORTED_ENVS)}")
     return ROBOTS[env_id]
+
+
+@contextlib.contextmanager
+def _quiet_stdout():
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield
+        return
+    sys.stdout.flush()
+    saved, devnull = os.dup(fd), os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    try:
+        yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
 
 
 def _stock_env(env_id: str):
@@ -97,7 +118,11 @@ class LocomotionEnv(gymnasium.Env):
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        obs, _ = self.stock.reset(seed=seed)
+        if not self._cached:
+            with _quiet_stdout():  # PyBullet's C code prints "argv[0]=" on every connect
+                obs, _ = self.stock.reset(seed=seed)
+        else:
+            obs, _ = self.stock.reset(seed=seed)
         if not self._cached:
             self._cache_ids()
         r = self.stock.robot
