@@ -122,6 +122,7 @@ class CPGController:
         self._cp, self._sp = np.cos(p["ankle_phase"]), np.sin(p["ankle_phase"])
         self.omega = 10.0
         self.state = self.initial_state()
+        self.trained_omegas: tuple[float, ...] = ()
 
     def initial_state(self) -> np.ndarray:
         r0 = self.config.r0
@@ -186,5 +187,7 @@ def load_cpg(path: str, env_id: str | None = None) -> CPGController:
         raise CpgbenchError(f"{path} is a CPG for {file_env}, not for {env_id or ENV_ID}")
     cfg_keys = set(CPGConfig.__dataclass_fields__)
     cfg = CPGConfig(**{k: v for k, v in data["config"].items() if k in cfg_keys})
-    prov = {k: data[k] for k in ("provenance", "best_fitness") if k in data}
-    return CPGController(data["params"], cfg, name=data.get("name", "cpg"), provenance={"file": path, **prov})
+    prov = {k: data[k] for k in ("provenance", "best_fitness", "per_omega_progress") if k in data}
+    ctrl = CPGController(data["params"], cfg, name=data.get("name", "cpg"), provenance={"file": path, **prov})
+    ctrl.trained_omegas = tuple(data.get("optimize", {}).get("omegas", ()))
+    return ctrl

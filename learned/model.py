@@ -97,7 +97,10 @@ class Agent(nn.Module):
 
     def dist(self, obs: torch.Tensor, omega: torch.Tensor) -> tuple[Normal, torch.Tensor | None]:
         x, mu = self.policy_input(obs, omega)
-        return Normal(self.policy(x), self.log_std.exp().expand(x.shape[0], -1)), mu
+        return self.dist_from_input(x), mu
+
+    def dist_from_input(self, x: torch.Tensor) -> Normal:
+        return Normal(self.policy(x), self.log_std.exp().expand(x.shape[0], -1))
 
     def value(self, obs: torch.Tensor, omega: torch.Tensor) -> torch.Tensor:
         x = obs if self.rep is None else torch.cat([obs, self.scale_omega(omega)], -1)
@@ -114,6 +117,10 @@ class Agent(nn.Module):
         """
         mu, logstd = self.encode(obs, omega)
         mu_prev, _ = self.encode(prev_obs, omega)
+        return self.neg_elbo_from(obs, mu, logstd, mu_prev, has_prev, omega, sigma_o)
+
+    def neg_elbo_from(self, obs, mu, logstd, mu_prev, has_prev, omega, sigma_o: float):
+        """:meth:`neg_elbo` from already computed encodings (the PPO update shares them with the policy)."""
         s_hat = self.predict(mu_prev, omega)
         var = (2 * logstd).exp()
         kl = (math.log(sigma_o) - logstd + (var + (mu - s_hat) ** 2) / (2 * sigma_o**2) - 0.5).sum(-1)

@@ -31,6 +31,7 @@ class LearnedController:
         self.torque_scale = torque_scale
         self.name = name or f"{self.cfg.variant}"
         self.omega = 10.0
+        self.trained_omegas = tuple(self.cfg.omegas) if self.cfg.omega_range is None else ()
         self.last_state: np.ndarray | None = None
 
     def env_kwargs(self) -> dict:

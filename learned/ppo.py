@@ -47,7 +47,12 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
         for i in range(cfg.minibatches):
             idx = perm[i * mb : (i + 1) * mb]
             obs, w = b["obs"][idx], b["omega"][idx]
-            dist, _ = agent.dist(obs, w)
+            if agent.rep is None:
+                dist = agent.dist_from_input(obs)
+            else:  # one encoder pass for o_t and o_{t-1}, shared by the policy and the ELBO
+                enc_mu, enc_logstd = agent.encode(torch.cat([obs, b["prev_obs"][idx]]), torch.cat([w, w]))
+                mu, mu_prev = enc_mu[:mb], enc_mu[mb:]
+                dist = agent.dist_from_input(torch.cat([mu, agent.predict(mu, w)], -1))
             logp = dist.log_prob(b["actions"][idx]).sum(-1)
             ratio = (logp - b["logp"][idx]).exp()
             adv = b["advantages"][idx]
@@ -57,7 +62,8 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
             ent = dist.entropy().sum(-1).mean()
             loss = pg + cfg.vf_coef * v_loss - cfg.ent_coef * ent
             if use_elbo:
-                ne, kl, rc = agent.neg_elbo(obs, b["prev_obs"][idx], b["has_prev"][idx], w, cfg.sigma_o)
+                ne, kl, rc = agent.neg_elbo_from(obs, mu, enc_logstd[:mb], mu_prev, b["has_prev"][idx], w,
+                                                 cfg.sigma_o)
                 loss = loss + cfg.lam * ne.mean()
                 with torch.no_grad():
                     stats["neg_elbo"] += float(ne.mean())

@@ -71,7 +71,7 @@ class Trainer:
         torch.set_num_threads(1)  # small networks: threads cost more than they give next to env workers
         torch.manual_seed(cfg.seed)
         self.agent = build_agent(cfg)
-        self.opt = torch.optim.Adam(self.agent.parameters(), lr=cfg.lr, eps=1e-5)
+        self.opt = torch.optim.Adam(self.agent.parameters(), lr=cfg.lr, eps=1e-5, foreach=True)
         self.norm = Normalizer(self.obs_dim, cfg.num_envs, cfg.gamma)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         if resume:

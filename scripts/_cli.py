@@ -18,3 +18,33 @@ def run(main: Callable[[], object]) -> None:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         sys.exit(130)
+
+
+def load_controller(kind: str, path: str | None, env_id: str | None = None, **kwargs):
+    """``cpg`` (a cpg.json) or ``learned`` (a checkpoint.pt), with one-line errors."""
+    if not path:
+        raise CpgbenchError(f"--controller {kind} needs {'--cpg FILE' if kind == 'cpg' else '--checkpoint FILE'}")
+    if kind == "cpg":
+        from baselines.cpg import load_cpg
+
+        return load_cpg(path, env_id)
+    from learned.policy import LearnedController
+
+    return LearnedController(path, env_id=env_id, **kwargs)
+
+
+def default_omegas() -> list[float]:
+    return [10.0 + 2.5 * i for i in range(7)]
+
+
+def progress_bar(total: int, desc: str):
+    """A tqdm bar and a callback for the executors' ``progress`` hook."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="ep")
+
+    def cb(_i, rec):
+        bar.update(1)
+        bar.set_postfix(omega=rec["omega"], progress=f"{rec['progress_return']:.0f}")
+
+    return bar, cb

@@ -1,0 +1,44 @@
+"""Summaries of evaluator records: means with 95 % confidence intervals, omega-tracking quality."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+# two-sided 95 % Student t quantiles by degrees of freedom (1..30); normal beyond
+_T95 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042]
+
+
+def mean_ci(values: Sequence[float]) -> tuple[float, float]:
+    """Mean and the half-width of its 95 % confidence interval (t distribution; 0 for one value)."""
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
+    if len(v) == 0:
+        return float("nan"), float("nan")
+    if len(v) == 1:
+        return float(v[0]), 0.0
+    t = _T95[len(v) - 2] if len(v) - 1 <= len(_T95) else 1.96
+    return float(v.mean()), float(t * v.std(ddof=1) / np.sqrt(len(v)))
+
+
+def by_omega(records: Sequence[dict], key: str) -> dict[float, tuple[float, float]]:
+    return {w: mean_ci([r[key] for r in records if r["omega"] == w]) for w in sorted({r["omega"] for r in records})}
+
+
+def tracking(records: Sequence[dict], trained: Sequence[float] = ()) -> dict:
+    """Omega-tracking quality: slope of observed vs cycle_omega (1 = perfect modulation, 0 = one fixed gait),
+    and mean relative errors of observed omega vs cycle_omega and vs commanded omega, at trained and at
+    untrained omegas."""
+    ws = sorted({r["omega"] for r in records})
+    obs = np.array([np.mean([r["observed_omega"] for r in records if r["omega"] == w]) for w in ws])
+    cyc = np.array([np.mean([r["cycle_omega"] for r in records if r["omega"] == w]) for w in ws])
+    slope = float(np.polyfit(cyc, obs, 1)[0]) if len(ws) > 1 and np.ptp(cyc) > 0 else float("nan")
+    out = {"slope_vs_cycle": slope, "monotonic": bool(np.all(np.diff(obs) > 0)) if len(ws) > 1 else None}
+    tr = set(float(t) for t in trained)
+    for name, sel in (("trained", [w in tr for w in ws]), ("untrained", [w not in tr for w in ws])):
+        m = np.array(sel, dtype=bool)
+        if m.any():
+            out[f"rel_err_cycle_{name}"] = float(np.mean(np.abs(obs[m] - cyc[m]) / cyc[m]))
+            out[f"rel_err_omega_{name}"] = float(np.mean(np.abs(obs[m] - np.array(ws)[m]) / np.array(ws)[m]))
+    return out

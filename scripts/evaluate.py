@@ -1,0 +1,73 @@
+#!/usr/bin/env python
+"""Evaluate a CPG or a learned policy over omega x seeds with the shared evaluator; writes eval.csv,
+frequency.png (thesis Fig. 4.2 / 4.4) and gait diagrams at the lowest and highest omega."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _cli import default_omegas, load_controller, progress_bar, run  # noqa: E402
+
+
+def main() -> None:
+    from cpgbench import plots
+    from cpgbench.evaluator import evaluate, write_csv
+    from cpgbench.executor import EXECUTORS, make_executor
+    from cpgbench.io import atomic_write_json
+    from cpgbench.stats import tracking
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--controller", choices=["cpg", "learned"], required=True)
+    ap.add_argument("--cpg", default=None)
+    ap.add_argument("--checkpoint", default=None)
+    ap.add_argument("--omegas", type=float, nargs="*", default=default_omegas())
+    ap.add_argument("--seeds", type=int, default=3, help="number of reset seeds (0..N-1)")
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--executor", choices=EXECUTORS, default="local")
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args()
+    ctrl = load_controller(a.controller, a.cpg if a.controller == "cpg" else a.checkpoint)
+    os.makedirs(a.out, exist_ok=True)
+    n = len(a.omegas) * a.seeds
+    bar, cb = progress_bar(n, f"evaluate {ctrl.name}")
+    with make_executor(a.executor, a.workers) as ex:
+        recs = evaluate(ctrl, a.omegas, range(a.seeds), a.steps, executor=ex, keep_trace=True, progress=cb)
+    bar.close()
+    trained = set(getattr(ctrl, "trained_omegas", ()))
+    lo, hi = (min(trained), max(trained)) if trained else (None, None)
+    if getattr(ctrl, "cfg", None) is not None and ctrl.cfg.omega_range is not None:
+        lo, hi = ctrl.cfg.omega_range
+    for r in recs:
+        r["trained_omega"] = r["omega"] in trained or (lo is not None and getattr(ctrl, "cfg", None) is not None
+                                                       and ctrl.cfg.omega_range is not None and lo <= r["omega"] <= hi)
+        r["extrapolated"] = lo is not None and not (lo <= r["omega"] <= hi)
+    write_csv(recs, os.path.join(a.out, "eval.csv"), extra_columns=("trained_omega", "extrapolated"))
+    plots.frequency_plot(recs, os.path.join(a.out, "frequency.png"), f"{ctrl.name} on {ctrl.env_id}",
+                         trained=sorted(trained))
+    for w in (min(a.omegas), max(a.omegas)):
+        rec = next(r for r in recs if r["omega"] == w)
+        plots.gait_diagram(rec["trace"], os.path.join(a.out, f"gait_omega{w:g}.png"),
+                           f"{ctrl.name}, omega={w:g}: footfalls (seed {rec['seed']})")
+    summary = {"controller": ctrl.describe(), "tracking": tracking(recs, sorted(trained))}
+    atomic_write_json(os.path.join(a.out, "summary.json"), summary)
+    print(f"{'omega':>6} {'cycle':>7} {'observed':>9} {'rel.err':>8} {'progress':>9} {'|tau|':>7}  note")
+    for w in a.omegas:
+        rs = [r for r in recs if r["omega"] == w]
+        cyc = rs[0]["cycle_omega"]
+        obs = sum(r["observed_omega"] for r in rs) / len(rs)
+        prog = sum(r["progress_return"] for r in rs) / len(rs)
+        tau = sum(r["mean_abs_torque"] for r in rs) / len(rs)
+        note = "trained" if rs[0]["trained_omega"] else ("extrapolated" if rs[0]["extrapolated"] else "untrained")
+        falls = sum(r["fell"] for r in rs)
+        print(f"{w:6.1f} {cyc:7.2f} {obs:9.2f} {abs(obs - cyc) / cyc:8.1%} {prog:9.1f} {tau:7.1f}  {note}"
+              + (f", {falls} fell" if falls else ""))
+    print(f"tracking: {summary['tracking']}")
+    print(f"wrote {a.out}/eval.csv, frequency.png, gait_*.png, summary.json")
+
+
+if __name__ == "__main__":
+    run(main)

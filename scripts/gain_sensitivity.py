@@ -1,0 +1,65 @@
+#!/usr/bin/env python
+"""Gain sensitivity (thesis Fig. 4.5): sweep the CPG's position_gain (and, with --checkpoint, a learned
+policy's torque scale) relative to its optimized value; writes sensitivity.csv, sensitivity.png, summary.json."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _cli import load_controller, progress_bar, run  # noqa: E402
+
+DEFAULT_CPG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo", "cpg-thesis", "cpg.json")
+
+
+def main() -> None:
+    from cpgbench import plots
+    from cpgbench.evaluator import write_csv
+    from cpgbench.executor import EXECUTORS, make_executor
+    from cpgbench.io import atomic_write_json, provenance
+    from cpgbench.sensitivity import default_scales, summarize, sweep
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--cpg", default=os.path.normpath(DEFAULT_CPG))
+    ap.add_argument("--checkpoint", default=None, help="also sweep a learned policy's torque scale")
+    ap.add_argument("--scales", type=float, nargs="*", default=default_scales())
+    ap.add_argument("--omegas", type=float, nargs="*", default=[10.0, 15.0, 20.0, 25.0])
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--executor", choices=EXECUTORS, default="local")
+    ap.add_argument("--quick", action="store_true", help="3 scales, 1 omega, 1 seed, 300 steps")
+    ap.add_argument("--out", default="runs/sensitivity")
+    a = ap.parse_args()
+    if a.quick:
+        a.scales, a.omegas, a.seeds, a.steps = [0.3, 1.0, 3.0], a.omegas[:1], 1, 300
+    ctrls = [load_controller("cpg", a.cpg)]
+    if a.checkpoint:
+        ctrls.append(load_controller("learned", a.checkpoint, env_id=ctrls[0].env_id))
+    os.makedirs(a.out, exist_ok=True)
+    groups, all_recs, summary = {}, [], {"provenance": provenance(), "controllers": {}}
+    with make_executor(a.executor, a.workers) as ex:
+        for c in ctrls:
+            bar, cb = progress_bar(len(a.scales) * len(a.omegas) * a.seeds, f"sweep {c.name}")
+            recs = sweep(c, a.scales, a.omegas, range(a.seeds), a.steps, executor=ex, progress=cb)
+            bar.close()
+            groups[c.name] = recs
+            all_recs += recs
+            summary["controllers"][c.name] = {"describe": c.describe(), "gain_kind": recs[0]["gain_kind"],
+                                              "by_omega": summarize(recs)}
+    write_csv(all_recs, os.path.join(a.out, "sensitivity.csv"),
+              extra_columns=("gain_kind", "gain_scale", "relative_progress"))
+    plots.sensitivity_plot(groups, os.path.join(a.out, "sensitivity.png"))
+    atomic_write_json(os.path.join(a.out, "summary.json"), summary)
+    for name, s in summary["controllers"].items():
+        print(f"{name} ({s['gain_kind']}):")
+        for w, d in s["by_omega"].items():
+            print(f"  omega {w}: relative progress {d['relative_progress_min']:.2f}..{d['relative_progress_max']:.2f}"
+                  f" over the sweep; >= 80 % for scales {d['scales_keeping_80pct'][0]:g}..{d['scales_keeping_80pct'][1]:g}")
+    print(f"wrote {a.out}/sensitivity.csv, sensitivity.png, summary.json")
+
+
+if __name__ == "__main__":
+    run(main)
