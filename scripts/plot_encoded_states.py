@@ -1,0 +1,85 @@
+#!/usr/bin/env python
+"""The encoded-state trajectory of a learned policy, one panel per (x, y) pair, over the limit cycle of radius
+r0 (thesis Fig. 4.3), with how close it stays (|r - r0| / r0) and how fast it turns (vs cycle_frequency)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _cli import load_controller, run  # noqa: E402
+
+
+def main() -> None:
+    import numpy as np
+
+    from cpgbench import plots
+    from cpgbench.envs import make_env
+    from cpgbench.io import atomic_write_json
+    from cpgbench.oscillator import euler_cycle
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--omega", type=float, default=10.0)
+    ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args()
+    ctrl = load_controller("learned", a.checkpoint)
+    if ctrl.agent.rep is None:
+        from cpgbench.errors import CpgbenchError
+
+        raise CpgbenchError(f"{a.checkpoint} is an MLP policy: it has no encoded state")
+    env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
+    obs, _ = env.reset(seed=a.seed)
+    ctrl.reset(a.omega, a.seed)
+    states = []
+    for _ in range(a.steps):
+        action = ctrl.act(obs)
+        states.append(ctrl.last_state)
+        obs, _, term, _, _ = env.step(action)
+        if term:
+            break
+    env.close()
+    S = np.array(states, dtype=float)
+    r0, dt = ctrl.cfg.r0, 0.0165
+    x, y = S[:, 0::2], S[:, 1::2]
+    r = np.hypot(x, y)
+    ang = np.unwrap(np.arctan2(y, x), axis=0)
+    ang_vel = (ang[-1] - ang[0]) / (dt * (len(S) - 1))
+    rel = np.abs(r - r0) / r0
+    metrics = {"omega": a.omega, "steps": len(S), "cycle_frequency": ctrl.cycle_omega(a.omega),
+               "euler_map_frequency": euler_cycle(a.omega, dt, r0=r0, form=ctrl.cfg.oscillator)[1],
+               "mean_rel_radius_error": rel.mean(axis=0).tolist(), "max_rel_radius_error": rel.max(axis=0).tolist(),
+               "angular_velocity": ang_vel.tolist()}
+    n = x.shape[1]
+    cols = 7 if n > 8 else n
+    rows = int(np.ceil(n / cols))
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(rows, cols, figsize=(2.2 * cols, 2.3 * rows), squeeze=False)
+    t = np.linspace(0, 2 * np.pi, 100)
+    for k in range(rows * cols):
+        ax = axes.flat[k]
+        if k >= n:
+            ax.axis("off")
+            continue
+        ax.plot(r0 * np.cos(t), r0 * np.sin(t), "k:", lw=1)
+        ax.plot(x[:, k], y[:, k], lw=0.8)
+        ax.set_aspect("equal")
+        ax.set_title(f"pair {k}: |dr|/r0={rel[:, k].mean():.2f}, w={ang_vel[k]:.1f}", fontsize=7)
+        ax.tick_params(labelsize=6)
+    fig.suptitle(f"encoded states, omega={a.omega:g} (cycle_frequency {metrics['cycle_frequency']:.2f} rad/s)")
+    fig.tight_layout()
+    os.makedirs(a.out, exist_ok=True)
+    plots.save(fig, os.path.join(a.out, f"encoded_states_omega{a.omega:g}.png"))
+    atomic_write_json(os.path.join(a.out, f"encoded_states_omega{a.omega:g}.json"), metrics)
+    print(f"mean |r - r0|/r0 per pair: {np.round(rel.mean(axis=0).astype(float), 2).tolist()}")
+    print(f"angular velocity per pair (rad/s): {np.round(ang_vel.astype(float), 2).tolist()} vs cycle_frequency "
+          f"{metrics['cycle_frequency']:.2f}")
+
+
+if __name__ == "__main__":
+    run(main)

@@ -1,0 +1,94 @@
+"""The command-line scripts, end to end on tiny settings: their files, their columns, their one-line errors."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from baselines.optimize import OptimizeConfig, optimize
+from learned.config import TrainConfig
+from learned.trainer import train
+
+ROOT = os.path.join(os.path.dirname(__file__), "..")
+pytestmark = pytest.mark.slow
+
+
+def script(name, *args, ok=True):
+    p = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", name), *map(str, args)],
+                       capture_output=True, text=True, timeout=300)
+    if ok:
+        assert p.returncode == 0, p.stderr[-2000:]
+    return p
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    d = tmp_path_factory.mktemp("tiny")
+    cfg = OptimizeConfig(omegas=(10.0, 25.0), reset_seeds=(0,), steps=30, popsize=2, generations=1)
+    optimize(cfg, str(d / "cpg"), workers=0, executor_kind="serial", progress=False)
+    tcfg = TrainConfig(variant="cvae", timesteps=128, num_envs=2, n_steps=64, minibatches=4, epochs=1, workers=0)
+    train(tcfg, str(d / "cvae"), progress=False)
+    return d
+
+
+def header(path):
+    with open(path) as f:
+        return next(csv.reader(f))
+
+
+def test_evaluate_writes_csv_plot_and_gait_diagrams(tiny, tmp_path):
+    script("evaluate.py", "--controller", "cpg", "--cpg", tiny / "cpg" / "cpg.json", "--omegas", 10, 17.5,
+           "--seeds", 1, "--steps", 200, "--workers", 0, "--out", tmp_path)
+    cols = header(tmp_path / "eval.csv")
+    for c in ("omega", "cycle_omega", "observed_omega", "progress_return", "mean_abs_torque", "fell",
+              "trained_omega", "extrapolated"):
+        assert c in cols
+    for f in ("frequency.png", "gait_omega10.png", "gait_omega17.5.png", "summary.json"):
+        assert (tmp_path / f).exists()
+
+
+def test_gain_sensitivity_quick_with_a_torque_controller(tiny, tmp_path):
+    script("gain_sensitivity.py", "--cpg", tiny / "cpg" / "cpg.json", "--checkpoint", tiny / "cvae" / "checkpoint.pt",
+           "--quick", "--workers", 0, "--out", tmp_path)
+    cols = header(tmp_path / "sensitivity.csv")
+    assert {"position_gain", "gain_scale", "relative_progress", "torque_scale"} <= set(cols)
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert set(s["controllers"]) == {"cpg-thesis", "cvae"}
+    assert (tmp_path / "sensitivity.png").exists()
+    p = script("gain_sensitivity.py", "--cpg", tiny / "cpg" / "cpg.json", "--scales", "-1", "--omegas", 10,
+               "--seeds", 1, "--steps", 10, "--workers", 0, "--out", tmp_path / "x", ok=False)
+    assert p.returncode == 2 and "scales must be positive" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_report_and_plots(tiny, tmp_path):
+    script("report.py", "--cpg", tiny / "cpg" / "cpg.json", "--checkpoint", tiny / "cvae" / "checkpoint.pt",
+           "--omegas", 10, 25, "--seeds", 2, "--steps", 120, "--workers", 0, "--out", tmp_path / "rep")
+    rep = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert set(rep["controllers"]) == {"cpg-thesis", "cvae"}
+    assert (tmp_path / "rep" / "report.md").read_text().count("| 10.0 |") == 2
+    script("plot_vector_field.py", "--out", tmp_path / "vf")
+    assert (tmp_path / "vf" / "vector_field.png").exists() and (tmp_path / "vf" / "omega_alpha.png").exists()
+    script("plot_encoded_states.py", "--checkpoint", tiny / "cvae" / "checkpoint.pt", "--omega", 15, "--steps", 60,
+           "--out", tmp_path / "es")
+    m = json.loads((tmp_path / "es" / "encoded_states_omega15.json").read_text())
+    assert len(m["mean_rel_radius_error"]) == 14 and len(m["angular_velocity"]) == 14
+
+
+@pytest.mark.parametrize("args, message", [
+    (["evaluate.py", "--controller", "cpg", "--cpg", "/nope/cpg.json", "--out", "/tmp/x"], "CPG file not found"),
+    (["evaluate.py", "--controller", "learned", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
+    (["train_learned.py", "--env", "Nope-v0"], "unknown env"),
+    (["train_learned.py", "--omegas"], "omega list is empty"),
+    (["train_learned.py", "--omegas", "-3"], "omega must be a positive"),
+    (["optimize_cpg.py", "--position-gain", "-1"], "position_gain must be > 0"),
+    (["optimize_cpg.py", "--omegas"], "omega list is empty"),
+    (["optimize_cpg.py", "--resume", "--out", "/tmp/definitely-not-a-run"], "no optimizer state"),
+])
+def test_bad_input_gets_one_line_errors(args, message):
+    p = script(*args, ok=False)
+    assert p.returncode == 2, p.stderr
+    assert message in p.stderr and "Traceback" not in p.stderr
+    assert len([ln for ln in p.stderr.splitlines() if ln.startswith("error:")]) == 1
