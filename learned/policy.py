@@ -47,7 +47,7 @@ class LearnedController:
         w = torch.tensor([[self.omega]], dtype=torch.float32)
         x, mu = self.agent.policy_input(o, w)
         self.last_state = None if mu is None else mu[0].numpy()
-        return self.agent.policy(x)[0].numpy()
+        return np.clip(self.agent.policy(x)[0].numpy(), -1.0, 1.0)  # as in training: the env's action box
 
     def encode(self, obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():

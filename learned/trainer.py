@@ -125,7 +125,8 @@ class Trainer:
             a = dist.sample()
             logp = dist.log_prob(a).sum(-1)
             v = self.agent.value(o, w)
-            raw_obs, r_e, term, trunc, info = self.envs.step(a.numpy())
+            # the env sees actions clipped to its box (as SB3 does); the Gaussian sample is stored for the update
+            raw_obs, r_e, term, trunc, info = self.envs.step(np.clip(a.numpy(), -1.0, 1.0))
             if not np.all(np.isfinite(raw_obs)):
                 raise CpgbenchError(f"non-finite observation in the rollout at update {self.update_i}, step {t}")
             done = term | trunc

@@ -35,6 +35,11 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
     ap.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
     ap.add_argument("--seed", type=int, default=d.seed)
+    ap.add_argument("--seeds", type=int, nargs="+", default=None,
+                    help="train one run per seed in parallel on --executor, into OUT/seed<k>, and summarize")
+    ap.add_argument("--executor", choices=["serial", "local", "ray"], default="local")
+    ap.add_argument("--ray-address", default=None)
+    ap.add_argument("--parallel", type=int, default=2, help="seeds trained at once (with --seeds)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--resume", action="store_true")
     a = ap.parse_args()
@@ -52,6 +57,16 @@ def main() -> None:
     robot_spec(a.env)
     cfg = table_defaults(a.env, a.variant, **over)
     out = a.out or os.path.join("runs", f"{a.env.split('Bullet')[0].lower()}-{a.variant}-s{a.seed}")
+    if a.seeds:
+        from cpgbench.executor import make_executor
+        from learned.multiseed import train_seeds
+
+        with make_executor(a.executor, a.parallel, a.ray_address) as ex:
+            summ = train_seeds(cfg, a.seeds, out, ex, eval_omegas=[10.0 + 2.5 * i for i in range(7)])
+        for k, (m, h) in summ["mean_ci95"].items():
+            print(f"{k:>24}: {m:.3f} ± {h:.3f} (95 % CI over {len(a.seeds)} seeds)")
+        print(f"wrote {os.path.join(out, 'seeds_summary.json')}")
+        return
     last = train(cfg, out, resume=a.resume)
     print(f"done: {last.get('timesteps')} steps, mean return {last.get('ep_return', float('nan')):.1f}; "
           f"wrote {os.path.join(out, 'checkpoint.pt')}")

@@ -56,3 +56,20 @@ def test_bad_grid():
     with pytest.raises(CpgbenchError, match="executor"):
         make_executor("nope")
     assert np.isfinite(ctrl.cycle_omega(10.0))
+
+
+def _die_once(task):
+    import os
+
+    flag = task["flag"]
+    if task["i"] == 1 and not os.path.exists(flag):
+        open(flag, "w").close()
+        os._exit(1)  # the worker process dies mid-study
+    return task["i"] * 10
+
+
+def test_local_executor_survives_a_dead_worker(tmp_path):
+    tasks = [{"i": i, "flag": str(tmp_path / "died")} for i in range(4)]
+    with make_executor("local", workers=2) as ex:
+        assert ex.map(_die_once, tasks) == [0, 10, 20, 30]
+    assert (tmp_path / "died").exists()

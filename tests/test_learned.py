@@ -81,3 +81,17 @@ def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluat
         LearnedController(str(full / "checkpoint.pt"), env_id="HalfCheetahBulletEnv-v0")
     with pytest.raises(CpgbenchError, match="mlp"):
         LearnedController(str(full / "checkpoint.pt"), variant="mlp")
+
+
+@pytest.mark.slow
+def test_multiseed_training_summarizes_across_seeds(tmp_path):
+    from cpgbench.executor import make_executor
+    from learned.multiseed import train_seeds
+
+    cfg = TrainConfig(variant="mlp", timesteps=128, num_envs=2, n_steps=64, minibatches=4, epochs=1, workers=0)
+    with make_executor("serial") as ex:
+        s = train_seeds(cfg, [0, 1], str(tmp_path), ex, eval_omegas=[10.0, 25.0], eval_steps=30)
+    assert [r["seed"] for r in s["per_seed"]] == [0, 1]
+    assert (tmp_path / "seed0" / "checkpoint.pt").exists() and (tmp_path / "seeds_summary.json").exists()
+    m, h = s["mean_ci95"]["eval_progress"]
+    assert np.isfinite(m) and h >= 0

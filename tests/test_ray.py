@@ -20,3 +20,17 @@ def test_ray_executor_gives_the_same_records_as_serial():
         ray.shutdown()
     assert [(r["omega"], r["seed"], r["progress_return"]) for r in a] == [
         (r["omega"], r["seed"], r["progress_return"]) for r in b]
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_small_cmaes_is_identical_on_serial_local_and_ray(tmp_path):
+    from baselines.optimize import OptimizeConfig, optimize
+
+    cfg = OptimizeConfig(omegas=(10.0, 25.0), reset_seeds=(0,), steps=40, popsize=4, generations=2)
+    res = {}
+    for kind in ("serial", "local", "ray"):
+        res[kind] = optimize(cfg, str(tmp_path / kind), workers=2, executor_kind=kind, progress=False)
+    ray.shutdown()
+    assert res["serial"]["params"] == res["local"]["params"] == res["ray"]["params"]
+    assert res["serial"]["best_fitness"] == res["local"]["best_fitness"] == res["ray"]["best_fitness"]
