@@ -27,6 +27,7 @@ quantity that plays the role of the stock's action there.
 from __future__ import annotations
 
 import contextlib
+import functools
 import importlib
 import math
 import os
@@ -72,6 +73,18 @@ def _quiet_stdout():
         os.dup2(saved, fd)
         os.close(saved)
         os.close(devnull)
+
+
+class _Raw:
+    """The pybullet functions the hot path uses, bound to one physics client (no BulletClient indirection)."""
+
+    _NAMES = ("getJointStates", "getLinkStates", "getBasePositionAndOrientation", "getBaseVelocity",
+              "getContactPoints", "setJointMotorControlArray", "stepSimulation", "getEulerFromQuaternion",
+              "getDynamicsInfo", "getNumJoints")
+
+    def __init__(self, client: int):
+        for n in self._NAMES:
+            setattr(self, n, functools.partial(getattr(pybullet, n), physicsClientId=client))
 
 
 def _stock_env(env_id: str):
@@ -144,7 +157,7 @@ class LocomotionEnv(gymnasium.Env):
 
     def _cache_ids(self) -> None:
         st, r = self.stock, self.stock.robot
-        self._p = st._p
+        self._p = _Raw(st._p._client)  # raw pybullet calls: BulletClient.__getattr__ costs ~5 us a call
         self._body = r.robot_body.bodies[r.robot_body.bodyIndex]
         joints = r.ordered_joints
         names = tuple(j.joint_name for j in joints)
@@ -154,6 +167,7 @@ class LocomotionEnv(gymnasium.Env):
         self.joint_lower = np.array([j.lowerLimit for j in joints])
         self.joint_upper = np.array([j.upperLimit for j in joints])
         self.max_torque = np.array([r.power * j.power_coef for j in joints])
+        self._joint_range = self.joint_upper - self.joint_lower
         # parts in the stock dict's order: (kind, index); kind 0 = link of the robot, 1 = robot base, 2 = static
         self._part_links: list[int] = []
         kinds = []
@@ -170,14 +184,11 @@ class LocomotionEnv(gymnasium.Env):
                 static.append(part.current_position())
         self._part_kinds = kinds
         self._static_xyz = np.array(static).reshape(-1, 3)
-        # the parts' xyz rows, filled by fancy indexing on the hot path
-        self._xyz = np.zeros((len(kinds), 3))
-        self._link_rows = np.array([n for n, (k, _) in enumerate(kinds) if k == 0], dtype=int)
-        self._link_order = np.array([i for k, i in kinds if k == 0], dtype=int)
-        self._base_rows = np.array([n for n, (k, _) in enumerate(kinds) if k == 1], dtype=int)
-        for n, (k, i) in enumerate(kinds):
-            if k == 2:
-                self._xyz[n] = self._static_xyz[i]
+        # the parts' mean position on the hot path: static parts summed once, base counted n_base times
+        self._n_parts = len(kinds)
+        self._n_base = sum(1 for k, _ in kinds if k == 1)
+        self._static_sx = float(self._static_xyz[:, 0].sum()) if len(static) else 0.0
+        self._static_sy = float(self._static_xyz[:, 1].sum()) if len(static) else 0.0
         tb = r.robot_body.bodyPartIndex
         self._torso_link = self._part_links.index(tb) if tb >= 0 else -1
         if tb >= 0 and tb not in self._part_links:  # pragma: no cover - both robots list the torso as a part
@@ -187,7 +198,8 @@ class LocomotionEnv(gymnasium.Env):
         self._zeros = [0.0] * len(self._jidx)
         self._kp = [self.position_gain] * len(self._jidx)
         self._kd = [self.velocity_gain] * len(self._jidx)
-        self._force = list(self.torque_scale * self.max_torque)
+        self._force_arr = self.torque_scale * self.max_torque
+        self._force = list(self._force_arr)
         self.mass = float(sum(self._p.getDynamicsInfo(self._body, i)[0]
                               for i in range(-1, self._p.getNumJoints(self._body))))
         self._cached = True
@@ -197,16 +209,16 @@ class LocomotionEnv(gymnasium.Env):
         a = np.asarray(action)
         if a.shape != (len(self._jidx),):
             raise CpgbenchError(f"{self.env_id}: action must have shape ({len(self._jidx)},), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        if not math.isfinite(a.sum()):
             raise CpgbenchError(f"{self.env_id}: non-finite action {a.tolist()}")
         if not self.fast:
             return self._stock_step(a)
         p, body, jidx = self._p, self._body, self._jidx
         if self.control == "torque":
-            forces = self.torque_scale * self.max_torque * np.clip(a, -1.0, 1.0)
+            forces = self._force_arr * np.minimum(np.maximum(a, -1.0), 1.0)
             p.setJointMotorControlArray(body, jidx, pybullet.TORQUE_CONTROL, forces=forces.tolist())
         else:
-            target = np.clip(a, self.joint_lower, self.joint_upper)
+            target = np.minimum(np.maximum(a, self.joint_lower), self.joint_upper)
             p.setJointMotorControlArray(
                 body, jidx, pybullet.POSITION_CONTROL, targetPositions=target.tolist(), targetVelocities=self._zeros,
                 positionGains=self._kp, velocityGains=self._kd, forces=self._force,
@@ -216,31 +228,32 @@ class LocomotionEnv(gymnasium.Env):
 
     def _observe(self, a: np.ndarray, commanded: np.ndarray | None):
         p, body = self._p, self._body
-        js = p.getJointStates(body, self._jidx)
-        pos = np.array([s[0] for s in js])
-        vel = np.array([s[1] for s in js])
-        torque = commanded if commanded is not None else np.array([s[3] for s in js])
-        lo, hi = self.joint_lower, self.joint_upper
-        j = np.empty(2 * len(js), dtype=np.float32)
-        j[0::2] = 2 * (pos - lo) / (hi - lo) - 1.0
+        pos_t, vel_t, _, tq_t = zip(*p.getJointStates(body, self._jidx))
+        pos, vel = np.array(pos_t), np.array(vel_t)
+        torque = commanded if commanded is not None else np.array(tq_t)
+        j = np.empty(2 * len(pos), dtype=np.float32)
+        j[0::2] = 2 * (pos - self.joint_lower) / self._joint_range - 1.0
         j[1::2] = 0.1 * vel
         joint_speeds = j[1::2]
-        joints_at_limit = np.count_nonzero(np.abs(j[0::2]) > 0.99)
+        joints_at_limit = int((np.abs(j[0::2]) > 0.99).sum())
 
         torso_is_link = self._torso_link >= 0
         ls = p.getLinkStates(body, self._part_links, computeLinkVelocity=1 if torso_is_link else 0)
         base_pos, base_orn = p.getBasePositionAndOrientation(body)
-        xyz = self._xyz
-        xyz[self._link_rows] = [ls[i][0] for i in self._link_order]
-        if len(self._base_rows):
-            xyz[self._base_rows] = base_pos
+        # mean of the parts' positions (the floor included, as in the stock env): links + base + static parts
+        sx, sy = self._static_sx, self._static_sy
+        for link in ls:
+            q = link[0]
+            sx += q[0]
+            sy += q[1]
+        sx += self._n_base * base_pos[0]
+        sy += self._n_base * base_pos[1]
         if torso_is_link:
             tpos, torn, speed = ls[self._torso_link][0], ls[self._torso_link][1], ls[self._torso_link][6]
         else:
             tpos, torn = base_pos, base_orn
             speed = p.getBaseVelocity(body)[0]
-        mean = xyz.mean(axis=0)
-        bx, by, bz = mean[0], mean[1], tpos[2]
+        bx, by, bz = sx / self._n_parts, sy / self._n_parts, tpos[2]
         roll, pitch, yaw = p.getEulerFromQuaternion(torn)
         st = self.stock
         dy, dx = st.walk_target_y - by, st.walk_target_x - bx
@@ -256,13 +269,13 @@ class LocomotionEnv(gymnasium.Env):
 
         alive = float(self._alive_bonus(state[0] + self._initial_z, pitch))
         done = alive < 0 if self.env_id != "HalfCheetahBulletEnv-v0" else False
-        finite = bool(np.isfinite(state).all())
+        finite = bool(np.isfinite(state.sum()))
         done = done or not finite
         potential_old = self._potential
         self._potential = -dist / st.scene.dt
         progress = float(self._potential - potential_old)
 
-        feet = np.zeros_like(self._feet)
+        feet = np.zeros(len(self._feet), dtype=np.float32)
         for pt in p.getContactPoints(bodyA=body):
             k = self._foot_of_link.get(pt[3])
             if k is not None and (pt[2], pt[4]) in self._ground:
@@ -271,8 +284,9 @@ class LocomotionEnv(gymnasium.Env):
 
         if self.control == "position":
             a = torque / (self.torque_scale * self.max_torque)
-        electricity = st.electricity_cost * float(np.abs(a * joint_speeds).mean())
-        electricity += st.stall_torque_cost * float(np.square(a).mean())
+        n = len(a)
+        electricity = st.electricity_cost * float(np.abs(a * joint_speeds).sum() / n)
+        electricity += st.stall_torque_cost * float(np.square(a).sum() / n)
         jl = float(st.joints_at_limit_cost * joints_at_limit)
         reward = sum([alive, progress, electricity, jl, 0.0])
         info = {
