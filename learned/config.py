@@ -9,7 +9,7 @@ from cpgbench.errors import CpgbenchError, check_omega
 from cpgbench.oscillator import FORMS, R0
 
 VARIANTS = ("cvae", "vae", "mlp")
-RECIPES = ("thesis", "warmup-floor")
+RECIPES = ("thesis", "warmup-floor", "clock")
 
 # Table 4.2: (timesteps, beta, lambda) per env and representation variant
 TABLE_4_2 = {
@@ -50,7 +50,8 @@ class TrainConfig:
     seed: int = 0
     workers: int = 2  # env worker processes
     checkpoint_every: int = 10  # updates; envs are re-seeded at each checkpoint so --resume is exact
-    # recipe "warmup-floor" (issue 6 prototype): intrinsic term / static floor, ramped in over the run
+    # recipes "warmup-floor" (issue 6 prototype) and "clock" (learned/clock.py): the intrinsic term is
+    # normalized (by the static floor, or by n_pairs * r0^2) and ramped in from 0 between these fractions of the run
     warmup_start: float = 0.2
     warmup_end: float = 0.6
 

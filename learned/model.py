@@ -89,14 +89,18 @@ class Agent(nn.Module):
         """s_hat_{t+1}: one Euler step of Eq. 2.1 from s_t (alpha = omega / 25)."""
         return euler_step(s, omega, self.dt, r0=self.r0, form=self.form)
 
-    def policy_input(self, obs: torch.Tensor, omega: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def policy_input(self, obs: torch.Tensor, omega: torch.Tensor,
+                     clock_next: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(s_t, s_hat_{t+1}) for the policy; ``clock_next`` (the clock recipe) replaces the field's prediction."""
         if self.rep is None:
             return obs, None
         mu, _ = self.encode(obs, omega)
-        return torch.cat([mu, self.predict(mu, omega)], -1), mu
+        nxt = self.predict(mu, omega) if clock_next is None else clock_next
+        return torch.cat([mu, nxt], -1), mu
 
-    def dist(self, obs: torch.Tensor, omega: torch.Tensor) -> tuple[Normal, torch.Tensor | None]:
-        x, mu = self.policy_input(obs, omega)
+    def dist(self, obs: torch.Tensor, omega: torch.Tensor,
+             clock_next: torch.Tensor | None = None) -> tuple[Normal, torch.Tensor | None]:
+        x, mu = self.policy_input(obs, omega, clock_next)
         return self.dist_from_input(x), mu
 
     def dist_from_input(self, x: torch.Tensor) -> Normal:
@@ -119,9 +123,10 @@ class Agent(nn.Module):
         mu_prev, _ = self.encode(prev_obs, omega)
         return self.neg_elbo_from(obs, mu, logstd, mu_prev, has_prev, omega, sigma_o)
 
-    def neg_elbo_from(self, obs, mu, logstd, mu_prev, has_prev, omega, sigma_o: float):
-        """:meth:`neg_elbo` from already computed encodings (the PPO update shares them with the policy)."""
-        s_hat = self.predict(mu_prev, omega)
+    def neg_elbo_from(self, obs, mu, logstd, mu_prev, has_prev, omega, sigma_o: float, prior_mean=None):
+        """:meth:`neg_elbo` from already computed encodings (the PPO update shares them with the policy).
+        ``prior_mean`` (the clock recipe: the clock state c_t) replaces euler_step(mu_prev)."""
+        s_hat = self.predict(mu_prev, omega) if prior_mean is None else prior_mean
         var = (2 * logstd).exp()
         kl = (math.log(sigma_o) - logstd + (var + (mu - s_hat) ** 2) / (2 * sigma_o**2) - 0.5).sum(-1)
         kl = kl * has_prev

@@ -6,8 +6,9 @@ import numpy as np
 import torch
 
 from cpgbench.errors import check_omega
-from cpgbench.oscillator import cycle_frequency
-from learned.checkpoint import build_agent, load_checkpoint
+from cpgbench.oscillator import cycle_frequency, euler_cycle
+from learned.checkpoint import DT, build_agent, load_checkpoint
+from learned.clock import SUBSTEPS, advance, project_to_cycle
 from learned.normalize import Normalizer
 
 
@@ -40,12 +41,20 @@ class LearnedController:
     def reset(self, omega: float, seed: int) -> None:
         self.omega = check_omega(omega)
         self.last_state = None
+        self.clock = None
 
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = torch.as_tensor(self.norm.obs(obs[None]), dtype=torch.float32)
         w = torch.tensor([[self.omega]], dtype=torch.float32)
-        x, mu = self.agent.policy_input(o, w)
+        cn = None
+        if self.cfg.recipe == "clock" and self.agent.rep is not None:
+            if self.clock is None:
+                mu0, _ = self.agent.encode(o, w)
+                self.clock = project_to_cycle(mu0.numpy().astype(float), self.cfg.r0)
+            self.clock = advance(self.clock, np.array([self.omega]), DT, self.cfg.oscillator, self.cfg.r0)
+            cn = torch.as_tensor(self.clock, dtype=torch.float32)
+        x, mu = self.agent.policy_input(o, w, cn)
         self.last_state = None if mu is None else mu[0].numpy()
         return np.clip(self.agent.policy(x)[0].numpy(), -1.0, 1.0)  # as in training: the env's action box
 
@@ -55,6 +64,8 @@ class LearnedController:
             return self.agent.encode(o, torch.tensor([[self.omega]], dtype=torch.float32))[0][0].numpy()
 
     def cycle_omega(self, omega: float) -> float:
+        if self.cfg.recipe == "clock":  # the clock's own discrete map (10 sub-steps), ~ cycle_frequency
+            return euler_cycle(omega, DT / SUBSTEPS, r0=self.cfg.r0, form=self.cfg.oscillator)[1]
         return cycle_frequency(omega, self.cfg.r0, self.cfg.oscillator)
 
     def in_training_range(self, omega: float) -> bool:

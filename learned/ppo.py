@@ -24,12 +24,14 @@ class Rollout:
     values: np.ndarray
     advantages: np.ndarray
     returns: np.ndarray
+    clock: np.ndarray | None = None  # the clock recipe: c_t (KL prior mean) and c_{t+1} (policy input)
+    clock_next: np.ndarray | None = None
 
     def flat(self) -> dict[str, torch.Tensor]:
         def f(x):
             return torch.as_tensor(x.reshape(x.shape[0] * x.shape[1], *x.shape[2:]), dtype=torch.float32)
 
-        return {k: f(getattr(self, k)) for k in self.__dataclass_fields__}
+        return {k: f(getattr(self, k)) for k in self.__dataclass_fields__ if getattr(self, k) is not None}
 
 
 def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: TrainConfig,
@@ -39,6 +41,7 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
     n = b["obs"].shape[0]
     mb = n // cfg.minibatches
     use_elbo = agent.rep is not None and cfg.lam > 0
+    clock = "clock" in b
     stats = {k: 0.0 for k in ("policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl",
                               "clip_frac")}
     count = 0
@@ -52,7 +55,8 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
             else:  # one encoder pass for o_t and o_{t-1}, shared by the policy and the ELBO
                 enc_mu, enc_logstd = agent.encode(torch.cat([obs, b["prev_obs"][idx]]), torch.cat([w, w]))
                 mu, mu_prev = enc_mu[:mb], enc_mu[mb:]
-                dist = agent.dist_from_input(torch.cat([mu, agent.predict(mu, w)], -1))
+                nxt = b["clock_next"][idx] if clock else agent.predict(mu, w)
+                dist = agent.dist_from_input(torch.cat([mu, nxt], -1))
             logp = dist.log_prob(b["actions"][idx]).sum(-1)
             ratio = (logp - b["logp"][idx]).exp()
             adv = b["advantages"][idx]
@@ -63,7 +67,7 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
             loss = pg + cfg.vf_coef * v_loss - cfg.ent_coef * ent
             if use_elbo:
                 ne, kl, rc = agent.neg_elbo_from(obs, mu, enc_logstd[:mb], mu_prev, b["has_prev"][idx], w,
-                                                 cfg.sigma_o)
+                                                 cfg.sigma_o, b["clock"][idx] if clock else None)
                 loss = loss + cfg.lam * ne.mean()
                 with torch.no_grad():
                     stats["neg_elbo"] += float(ne.mean())

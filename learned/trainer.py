@@ -31,6 +31,7 @@ from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError
 from cpgbench.io import provenance
 from cpgbench.vector import BatchVectorEnv
+from learned.clock import advance, project_to_cycle
 from learned.checkpoint import build_agent, load_checkpoint, save_checkpoint
 from learned.config import TrainConfig
 from learned.gae import compute_gae
@@ -105,6 +106,17 @@ class Trainer:
         self.ep_ret = np.zeros(self.cfg.num_envs)
         self.ep_prog = np.zeros(self.cfg.num_envs)
         self.ep_len = np.zeros(self.cfg.num_envs, dtype=int)
+        self.clock = self._clock_start(self.nobs) if self.cfg.recipe == "clock" else None
+
+    def _clock_start(self, nobs: np.ndarray) -> np.ndarray:
+        """The clock recipe's c_0: each pair of the first encoding, moved onto the limit cycle."""
+        return self._clock_start_rows(nobs, self.omega)
+
+    def _clock_start_rows(self, nobs: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            mu, _ = self.agent.encode(torch.as_tensor(nobs, dtype=torch.float32),
+                                      torch.as_tensor(omega[:, None], dtype=torch.float32))
+        return project_to_cycle(mu.numpy().astype(float), self.cfg.r0)
 
     # ------------------------------------------------------------------ collect
     @torch.no_grad()
@@ -114,6 +126,10 @@ class Trainer:
             ("obs", (self.obs_dim,)), ("prev_obs", (self.obs_dim,)), ("has_prev", ()), ("omega", (1,)),
             ("actions", (self.act_dim,)), ("logp", ()), ("values", ()), ("rewards", ()), ("dones", ()),
             ("terminated", ()), ("final_values", ()))}
+        use_clock = cfg.recipe == "clock"
+        if use_clock:
+            buf["clock"] = np.zeros((T, N, self.obs_dim))
+            buf["clock_next"] = np.zeros((T, N, self.obs_dim))
         n_pairs = self.obs_dim // 2
         w_int = intrinsic_weight(cfg, self.timesteps / cfg.timesteps)
         intr_sum = 0.0
@@ -121,7 +137,12 @@ class Trainer:
         for t in range(T):
             o = torch.as_tensor(nobs, dtype=torch.float32)
             w = torch.as_tensor(self.omega[:, None], dtype=torch.float32)
-            dist, mu = self.agent.dist(o, w)
+            clock_next = None
+            if use_clock:
+                clock_next = advance(self.clock, self.omega, self.dt, cfg.oscillator, cfg.r0)
+                buf["clock"][t], buf["clock_next"][t] = self.clock, clock_next
+            cn = None if clock_next is None else torch.as_tensor(clock_next, dtype=torch.float32)
+            dist, mu = self.agent.dist(o, w, cn)
             a = dist.sample()
             logp = dist.log_prob(a).sum(-1)
             v = self.agent.value(o, w)
@@ -138,9 +159,12 @@ class Trainer:
                 if done.any():
                     target[done] = self.norm.obs(info["final_obs"][done])
                 mu_next, _ = self.agent.encode(torch.as_tensor(target, dtype=torch.float32), w)
-                d2 = ((mu_next - self.agent.predict(mu, w)) ** 2).sum(-1).numpy()
+                pred = cn if use_clock else self.agent.predict(mu, w)
+                d2 = ((mu_next - pred) ** 2).sum(-1).numpy()
                 if cfg.recipe == "thesis":
                     r_i = -cfg.beta * d2
+                elif use_clock:
+                    r_i = -cfg.beta * w_int * d2 / (n_pairs * cfg.r0**2)
                 else:
                     r_i = -cfg.beta * w_int * d2 / static_floor(cfg, self.omega, n_pairs, self.dt)
                 reward = reward + r_i
@@ -165,14 +189,19 @@ class Trainer:
             self.has_prev = np.where(done, 0.0, 1.0)
             if done.any():
                 self.omega[done] = sample_omegas(cfg, self.rng, int(done.sum()))
+            if use_clock:
+                self.clock = clock_next
+                if done.any():  # a new episode: its clock starts at its first encoding's phase
+                    self.clock[done] = self._clock_start_rows(nobs_next[done], self.omega[done])
             nobs = nobs_next
         self.nobs = nobs
         o = torch.as_tensor(nobs, dtype=torch.float32)
         last_v = self.agent.value(o, torch.as_tensor(self.omega[:, None], dtype=torch.float32)).numpy()
         adv, ret = compute_gae(buf["rewards"], buf["values"], last_v, buf["dones"], buf["terminated"],
                                buf["final_values"], cfg.gamma, cfg.gae_lambda)
-        ro = Rollout(buf["obs"], buf["prev_obs"], buf["has_prev"], buf["omega"], buf["actions"], buf["logp"],
-                     buf["values"], adv, ret)
+        ro = Rollout(buf["obs"], buf["prev_obs"], buf["has_prev"] if not use_clock else np.ones((T, N)),
+                     buf["omega"], buf["actions"], buf["logp"], buf["values"], adv, ret,
+                     buf.get("clock"), buf.get("clock_next"))
         return ro, {"intrinsic": intr_sum / T, "intrinsic_weight": w_int}
 
     # ------------------------------------------------------------------ loop

@@ -95,3 +95,18 @@ def test_multiseed_training_summarizes_across_seeds(tmp_path):
     assert (tmp_path / "seed0" / "checkpoint.pt").exists() and (tmp_path / "seeds_summary.json").exists()
     m, h = s["mean_ci95"]["eval_progress"]
     assert np.isfinite(m) and h >= 0
+
+
+@pytest.mark.slow
+def test_clock_recipe_trains_and_its_controller_keeps_a_clock(tmp_path):
+    from learned.clock import advance, project_to_cycle
+
+    c = project_to_cycle(np.array([[3.0, 4.0, 0.0, 0.0]]), 2.4)
+    np.testing.assert_allclose(c, [[1.44, 1.92, 2.4, 0.0]])
+    c2 = advance(c, np.array([25.0]), 0.0165, "angular", 2.4)
+    assert np.hypot(c2[0, 0], c2[0, 1]) == pytest.approx(2.4, rel=0.01)
+    cfg = TrainConfig(variant="cvae", recipe="clock", beta=1.0, timesteps=256, **TINY)
+    train(cfg, str(tmp_path), progress=False)
+    ctrl = LearnedController(str(tmp_path / "checkpoint.pt"))
+    rec = evaluate(ctrl, [20.0], seeds=[0], steps=40)[0]
+    assert np.isfinite(rec["total_return"]) and ctrl.clock is not None
