@@ -5,8 +5,10 @@ semantics: when an env terminates or truncates, ``step`` returns the *reset* obs
 observation of the finished episode in ``infos["final_obs"]`` (valid where ``infos["_final_obs"]``).  Nothing
 is dropped: the action given on the next step acts on the new episode.
 
-With ``workers=0`` the envs step in this process.  With W workers, each worker owns a contiguous share of
-the envs; actions and results (observations, rewards, flags, final observations and the instrumentation:
+With ``workers=0`` (or 1) the envs step in this process.  With W >= 2 the envs are split into W contiguous
+shares: the calling process steps the first share itself while W - 1 worker processes step the others (on 2
+cores, W = 2 keeps both busy; measured, two workers plus a waiting caller synchronize slower than they gain);
+actions and results (observations, rewards, flags, final observations and the instrumentation:
 reward terms, contacts, torques, x) travel through shared memory, and each worker gets one short pipe message
 per batch, not one per env.  ``tests/test_vector.py`` checks it against gymnasium's ``SyncVectorEnv``.
 """
@@ -14,12 +16,15 @@ per batch, not one per env.  ``tests/test_vector.py`` checks it against gymnasiu
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import time
 from multiprocessing.connection import Connection
 
 import gymnasium
 import numpy as np
 
 from cpgbench.envs import REWARD_TERMS, make_env, robot_spec
+from cpgbench.errors import CpgbenchError
 from cpgbench.executor import chunks
 
 _FIELDS = ("obs", "final_obs", "rew", "term", "trunc", "final", "contacts", "torque", "x") + REWARD_TERMS
@@ -79,11 +84,26 @@ class _Batch:
             env.close()
 
 
-def _worker(conn: Connection, env_id: str, env_kwargs: dict, lo: int, hi: int, raw: dict, lay: dict) -> None:
+SPIN_S = 0.002  # poll this long before a blocking wait: waking an idle (virtual) CPU costs ~0.1-0.3 ms
+
+
+def _recv(conn: Connection, spin: bool):
+    """``conn.recv()``; with ``spin``, poll for up to SPIN_S first (one step of a batch takes ~1 ms).  Spinning
+    only pays when every stepping process has a core of its own."""
+    if spin:
+        deadline = time.perf_counter() + SPIN_S
+        while not conn.poll(0):
+            if time.perf_counter() > deadline:
+                break
+    return conn.recv()
+
+
+def _worker(conn: Connection, env_id: str, env_kwargs: dict, lo: int, hi: int, raw: dict, lay: dict,
+            spin: bool) -> None:
     batch = _Batch(env_id, env_kwargs, lo, hi, _views(raw, lay))
     try:
         while True:
-            cmd, arg = conn.recv()
+            cmd, arg = _recv(conn, spin)
             if cmd == "step":
                 batch.step()
             elif cmd == "reset":
@@ -98,7 +118,8 @@ def _worker(conn: Connection, env_id: str, env_kwargs: dict, lo: int, hi: int, r
 
 
 class BatchVectorEnv(gymnasium.vector.VectorEnv):
-    """``num_envs`` copies of ``make_env(env_id, **env_kwargs)`` over ``workers`` processes (0 = in-process)."""
+    """``num_envs`` copies of ``make_env(env_id, **env_kwargs)`` stepped by ``workers`` processes, the caller
+    being one of them (0 or 1 = in-process)."""
 
     def __init__(self, env_id: str, num_envs: int, workers: int = 0, **env_kwargs):
         spec = robot_spec(env_id)
@@ -117,25 +138,31 @@ class BatchVectorEnv(gymnasium.vector.VectorEnv):
         raw = {k: ctx.RawArray(t, int(np.prod(shape))) for k, (shape, t) in lay.items()}
         self._buf = _views(raw, lay)
         self._procs, self._conns = [], []
-        if self.workers == 0:
-            self._local = _Batch(env_id, env_kwargs, 0, self.num_envs, self._buf)
-        else:
-            for part in chunks(list(range(self.num_envs)), self.workers):
+        parts = chunks(list(range(self.num_envs)), max(1, self.workers))
+        # the calling process steps the first share itself, while the other W - 1 shares step in worker
+        # processes: W = 2 on 2 cores keeps both busy with a single worker to synchronize with per step
+        self._local = _Batch(env_id, env_kwargs, parts[0][0], parts[0][-1] + 1, self._buf)
+        self._spin = 1 < self.workers <= (os.cpu_count() or 1)
+        if self.workers > 1:
+            for part in parts[1:]:
                 parent, child = ctx.Pipe()
-                p = ctx.Process(target=_worker, args=(child, env_id, env_kwargs, part[0], part[-1] + 1, raw, lay),
+                p = ctx.Process(target=_worker, args=(child, env_id, env_kwargs, part[0], part[-1] + 1, raw, lay,
+                                                          self._spin),
                                 daemon=True)
                 p.start()
                 self._procs.append(p)
                 self._conns.append(parent)
 
     def _call(self, cmd: str, arg=None) -> None:
-        if self.workers == 0:
+        try:
+            for c in self._conns:
+                c.send((cmd, arg))
             self._local.step() if cmd == "step" else self._local.reset(*arg)
-            return
-        for c in self._conns:
-            c.send((cmd, arg))
-        for c in self._conns:
-            c.recv()
+            for c in self._conns:
+                _recv(c, self._spin)
+        except (EOFError, ConnectionResetError, BrokenPipeError):
+            dead = [p.pid for p in self._procs if not p.is_alive()]
+            raise CpgbenchError(f"an env worker process died (pids {dead}); the vector env cannot continue") from None
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         """Reset every env (env i gets ``seed + i``).  ``options={"rebuild": True}`` first replaces every
@@ -160,9 +187,7 @@ class BatchVectorEnv(gymnasium.vector.VectorEnv):
         return b["obs"].copy(), b["rew"].copy(), b["term"].astype(bool), b["trunc"].astype(bool), infos
 
     def close_extras(self, **kwargs) -> None:
-        if self.workers == 0:
-            self._local.close()
-            return
+        self._local.close()
         for c in self._conns:
             try:
                 c.send(("close", None))

@@ -22,6 +22,7 @@ from _cli import run  # noqa: E402
 def env_rate(env_id: str, fast: bool, steps: int) -> float:
     import gymnasium
     import numpy as np
+    import pybullet_envs_gymnasium  # noqa: F401  (registers the stock envs)
 
     from cpgbench.envs import make_env
 
@@ -74,6 +75,13 @@ def ours_ppo_rate(variant: str, timesteps: int, workers: int) -> dict:
     return {"steps_per_s": timesteps / dt, "update_s_per_sample": upd / timesteps}
 
 
+def _sb3_env():
+    import gymnasium
+    import pybullet_envs_gymnasium  # noqa: F401
+
+    return gymnasium.make("AntBulletEnv-v0")
+
+
 def sb3_ppo_rate(timesteps: int, workers: int) -> dict | None:
     try:
         import torch
@@ -82,12 +90,10 @@ def sb3_ppo_rate(timesteps: int, workers: int) -> dict | None:
         from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
     except ImportError:
         return None
-    import gymnasium
-    import pybullet_envs_gymnasium  # noqa: F401
-
     torch.set_num_threads(1)
-    cls = SubprocVecEnv if workers > 0 else DummyVecEnv
-    venv = VecNormalize(make_vec_env("AntBulletEnv-v0", n_envs=8, seed=0, vec_env_cls=cls))
+    # SB3's own best here: its SubprocVecEnv pays a pipe round trip per env per step, slower than in-process
+    cls = SubprocVecEnv if workers < 0 else DummyVecEnv
+    venv = VecNormalize(make_vec_env(_sb3_env, n_envs=8, seed=0, vec_env_cls=cls))
     model = PPO("MlpPolicy", venv, n_steps=512, batch_size=128, n_epochs=10, learning_rate=5e-5, clip_range=0.2,
                 gae_lambda=0.95, gamma=0.99, seed=0, verbose=0,
                 policy_kwargs=dict(net_arch=dict(pi=[256, 256], vf=[64, 64]), activation_fn=torch.nn.Tanh))
@@ -95,7 +101,6 @@ def sb3_ppo_rate(timesteps: int, workers: int) -> dict | None:
     model.learn(total_timesteps=timesteps)
     dt = time.perf_counter() - t0
     venv.close()
-    del gymnasium
     return {"steps_per_s": timesteps / dt}
 
 

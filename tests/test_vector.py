@@ -7,7 +7,7 @@ from cpgbench.vector import BatchVectorEnv
 
 
 @pytest.mark.sim
-@pytest.mark.parametrize("workers", [0, 2])
+@pytest.mark.parametrize("workers", [0, 2, 3])
 def test_batch_vector_env_matches_gymnasium_sync_same_step(workers):
     env_id, n = "AntBulletEnv-v0", 3
     ref = gymnasium.vector.SyncVectorEnv([lambda: make_env(env_id, max_episode_steps=40) for _ in range(n)],
