@@ -33,3 +33,16 @@ def test_batch_vector_env_matches_gymnasium_sync_same_step(workers):
     assert ended >= n * 2
     ours.close()
     ref.close()
+
+
+@pytest.mark.sim
+def test_dead_env_worker_is_a_clear_error():
+    from cpgbench.errors import CpgbenchError
+
+    v = BatchVectorEnv("AntBulletEnv-v0", 4, workers=2)
+    v.reset(seed=0)
+    v._procs[0].kill()
+    v._procs[0].join()
+    with pytest.raises(CpgbenchError, match="worker process died"):
+        v.step(np.zeros((4, 8)))
+    v.close()
