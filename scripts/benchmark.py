@@ -30,6 +30,9 @@ def env_rate(env_id: str, fast: bool, steps: int) -> float:
     rng = np.random.default_rng(0)
     acts = rng.uniform(-1, 1, (steps,) + env.action_space.shape).astype(np.float32)
     env.reset(seed=0)
+    for a in acts[:200]:  # warm up
+        env.step(a)
+    env.reset(seed=0)
     t0 = time.perf_counter()
     for a in acts:
         r = env.step(a)
@@ -117,7 +120,7 @@ def cpg_rate(workers: int, popsize: int, steps: int) -> float:
         t0 = time.perf_counter()
         evaluate_population(cfg, X, ex)
         dt = time.perf_counter() - t0
-    return popsize / dt
+    return popsize / dt, popsize * len(cfg.omegas) * steps / dt
 
 
 def main() -> None:
@@ -155,11 +158,13 @@ def main() -> None:
         add("PPO Stable-Baselines3 (training)", sb3["steps_per_s"])
     else:
         print("Stable-Baselines3 not installed: pip install -e '.[bench]' for the SB3 rows")
-    pop = 4 if q else 12
-    c1, c2 = cpg_rate(1, pop, 300 if q else 1000), cpg_rate(2, pop, 300 if q else 1000)
-    add("CPG candidates/s, 1 worker", c1, "cand/s")
-    add("CPG candidates/s, 2 workers", c2, "cand/s")
-    add("CPG ratio 2 / 1 workers", c2 / c1, "x")
+    pop = 8 if q else 12
+    c1, c2 = cpg_rate(1, pop, 1000), cpg_rate(2, pop, 1000)
+    add("CPG candidates/s, 1 worker", c1[0], "cand/s")
+    add("CPG candidates/s, 2 workers", c2[0], "cand/s")
+    add("CPG ratio 2 / 1 workers", c2[0] / c1[0], "x")
+    # a generation's wall time vs the ideal (simulated episode time / workers), episode time from 1 worker
+    add("CPG generation time / (episode time / 2 workers)", (1 / c2[0]) / ((1 / c1[0]) / 2), "x")
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     rss_c = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     add("peak RSS (this process)", rss, "MiB")
