@@ -51,6 +51,10 @@ def _init_worker() -> None:
     torch.set_num_threads(1)
 
 
+def _noop(x):
+    return x
+
+
 class LocalExecutor(SerialExecutor):
     """A process pool (spawned workers, one torch thread each) that survives a worker's death."""
 
@@ -65,6 +69,8 @@ class LocalExecutor(SerialExecutor):
         if self._pool is None:
             self._pool = cf.ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
                                                 initializer=_init_worker)
+            # start every worker now (the pool spawns on demand), so that a study's first tasks don't wait
+            list(self._pool.map(_noop, range(2 * self.workers)))
         return self._pool
 
     def map(self, fn: Callable, tasks: Iterable, progress: Callable[[int, Any], None] | None = None) -> list:

@@ -100,11 +100,25 @@ def sb3_ppo_rate(timesteps: int, workers: int) -> dict | None:
     model = PPO("MlpPolicy", venv, n_steps=512, batch_size=128, n_epochs=10, learning_rate=5e-5, clip_range=0.2,
                 gae_lambda=0.95, gamma=0.99, seed=0, verbose=0,
                 policy_kwargs=dict(net_arch=dict(pi=[256, 256], vf=[64, 64]), activation_fn=torch.nn.Tanh))
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CollectTimer(BaseCallback):
+        collect = 0.0
+
+        def _on_rollout_start(self):
+            self._t = time.perf_counter()
+
+        def _on_rollout_end(self):
+            CollectTimer.collect += time.perf_counter() - self._t
+
+        def _on_step(self):
+            return True
+
     t0 = time.perf_counter()
-    model.learn(total_timesteps=timesteps)
+    model.learn(total_timesteps=timesteps, callback=CollectTimer())
     dt = time.perf_counter() - t0
     venv.close()
-    return {"steps_per_s": timesteps / dt}
+    return {"steps_per_s": timesteps / dt, "update_s_per_sample": (dt - CollectTimer.collect) / timesteps}
 
 
 def cpg_rate(workers: int, popsize: int, steps: int) -> float:
@@ -156,6 +170,7 @@ def main() -> None:
             add(f"ratio ours {variant} / SB3", r["steps_per_s"] / sb3["steps_per_s"], "x")
     if sb3:
         add("PPO Stable-Baselines3 (training)", sb3["steps_per_s"])
+        add("PPO Stable-Baselines3 update time per sample", sb3["update_s_per_sample"] * 1e6, "us")
     else:
         print("Stable-Baselines3 not installed: pip install -e '.[bench]' for the SB3 rows")
     pop = 8 if q else 12
