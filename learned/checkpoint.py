@@ -37,7 +37,7 @@ def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | 
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for a bad file
         raise CpgbenchError(f"{path} is not a loadable checkpoint ({type(exc).__name__})") from None
-    if not isinstance(ck, dict) or "config" not in ck or "model" not in ck:
+    if not isinstance(ck, dict) or "config" not in ck or "model" not in ck or "normalizer" not in ck:
         raise CpgbenchError(f"{path} is not a cpgbench checkpoint (no config/model)")
     cfg = TrainConfig.from_dict(ck["config"])
     if env_id is not None and cfg.env_id != env_id:
@@ -52,3 +52,14 @@ def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | 
                                 "resume with the same options")
     ck["config_obj"] = cfg
     return ck
+
+
+def export_checkpoint(src: str, dst: str) -> dict:
+    """A shippable copy of a checkpoint: weights, normalization statistics, config, counters and provenance,
+    without the optimizer and RNG states (a zoo policy is for evaluation, not for resuming)."""
+    ck = load_checkpoint(src)
+    keep = {k: v for k, v in ck.items() if k in ("model", "normalizer", "config", "update", "timesteps", "wall_s",
+                                                 "ep_stats", "provenance")}
+    keep["exported_from"] = os.path.abspath(src)
+    save_checkpoint(dst, keep)
+    return keep
