@@ -38,13 +38,14 @@ def main() -> None:
         recs = evaluate(ctrl, a.omegas, range(a.seeds), a.steps, executor=ex, keep_trace=True, progress=cb)
     bar.close()
     trained = set(getattr(ctrl, "trained_omegas", ()))
-    lo, hi = (min(trained), max(trained)) if trained else (None, None)
-    if getattr(ctrl, "cfg", None) is not None and ctrl.cfg.omega_range is not None:
-        lo, hi = ctrl.cfg.omega_range
+    in_range = getattr(ctrl, "in_training_range", None)  # learned policies know their p(omega)'s support
+    if in_range is None:
+        lo, hi = (min(trained), max(trained)) if trained else (-float("inf"), float("inf"))
+        in_range = lambda w: lo <= w <= hi  # noqa: E731
+    cont = getattr(getattr(ctrl, "cfg", None), "omega_range", None) is not None
     for r in recs:
-        r["trained_omega"] = r["omega"] in trained or (lo is not None and getattr(ctrl, "cfg", None) is not None
-                                                       and ctrl.cfg.omega_range is not None and lo <= r["omega"] <= hi)
-        r["extrapolated"] = lo is not None and not (lo <= r["omega"] <= hi)
+        r["trained_omega"] = r["omega"] in trained or (cont and in_range(r["omega"]))
+        r["extrapolated"] = not in_range(r["omega"])
     write_csv(recs, os.path.join(a.out, "eval.csv"), extra_columns=("trained_omega", "extrapolated"))
     plots.frequency_plot(recs, os.path.join(a.out, "frequency.png"), f"{ctrl.name} on {ctrl.env_id}",
                          trained=sorted(trained))
