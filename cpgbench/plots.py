@@ -126,6 +126,7 @@ def sensitivity_plot(groups: dict[str, list[dict]], path: str) -> None:
     axes[0].axhline(0.8, color="0.5", ls=":", lw=1)
     axes[0].legend(fontsize=7)
     axes[1].set_ylabel("mean |torque| (N·m)")
+    axes[1].set_yscale("log")
     fig.suptitle("Sensitivity to the low-level actuator (thesis Fig. 4.5)")
     fig.tight_layout()
     save(fig, path)

@@ -33,11 +33,12 @@ def tracking(records: Sequence[dict], trained: Sequence[float] = ()) -> dict:
     ws = sorted({r["omega"] for r in records})
     obs = np.array([np.mean([r["observed_omega"] for r in records if r["omega"] == w]) for w in ws])
     cyc = np.array([np.mean([r["cycle_omega"] for r in records if r["omega"] == w]) for w in ws])
-    slope = float(np.polyfit(cyc, obs, 1)[0]) if len(ws) > 1 and np.ptp(cyc) > 0 else float("nan")
+    ok = np.isfinite(cyc)
+    slope = float(np.polyfit(cyc[ok], obs[ok], 1)[0]) if ok.sum() > 1 and np.ptp(cyc[ok]) > 0 else float("nan")
     out = {"slope_vs_cycle": slope, "monotonic": bool(np.all(np.diff(obs) > 0)) if len(ws) > 1 else None}
     tr = set(float(t) for t in trained)
     for name, sel in (("trained", [w in tr for w in ws]), ("untrained", [w not in tr for w in ws])):
-        m = np.array(sel, dtype=bool)
+        m = np.array(sel, dtype=bool) & ok
         if m.any():
             out[f"rel_err_cycle_{name}"] = float(np.mean(np.abs(obs[m] - cyc[m]) / cyc[m]))
             out[f"rel_err_omega_{name}"] = float(np.mean(np.abs(obs[m] - np.array(ws)[m]) / np.array(ws)[m]))

@@ -32,7 +32,8 @@ class LearnedController:
         self.torque_scale = torque_scale
         self.name = name or f"{self.cfg.variant}"
         self.omega = 10.0
-        self.trained_omegas = tuple(self.cfg.omegas) if self.cfg.omega_range is None else ()
+        mlp = self.cfg.variant == "mlp"  # the MLP reference does not see omega
+        self.trained_omegas = tuple(self.cfg.omegas) if self.cfg.omega_range is None and not mlp else ()
         self.last_state: np.ndarray | None = None
 
     def env_kwargs(self) -> dict:
@@ -64,11 +65,15 @@ class LearnedController:
             return self.agent.encode(o, torch.tensor([[self.omega]], dtype=torch.float32))[0][0].numpy()
 
     def cycle_omega(self, omega: float) -> float:
+        if self.agent.rep is None:  # the MLP reference has no oscillator
+            return float("nan")
         if self.cfg.recipe == "clock":  # the clock's own discrete map (10 sub-steps), ~ cycle_frequency
             return euler_cycle(omega, DT / SUBSTEPS, r0=self.cfg.r0, form=self.cfg.oscillator)[1]
         return cycle_frequency(omega, self.cfg.r0, self.cfg.oscillator)
 
     def in_training_range(self, omega: float) -> bool:
+        if self.cfg.variant == "mlp":
+            return True
         lo, hi = self.cfg.omega_bounds
         if self.cfg.omega_range is None and len(set(self.cfg.omegas)) == 1:
             return omega == self.cfg.omegas[0]

@@ -32,7 +32,18 @@ def main() -> None:
     ap.add_argument("--executor", choices=EXECUTORS, default="local")
     ap.add_argument("--quick", action="store_true", help="3 scales, 1 omega, 1 seed, 300 steps")
     ap.add_argument("--out", default="runs/sensitivity")
+    ap.add_argument("--replot", action="store_true", help="redraw sensitivity.png from OUT/sensitivity.csv")
     a = ap.parse_args()
+    if a.replot:
+        from cpgbench.evaluator import read_csv
+
+        recs = read_csv(os.path.join(a.out, "sensitivity.csv"))
+        groups: dict = {}
+        for r in recs:
+            groups.setdefault(r["controller"], []).append(r)
+        plots.sensitivity_plot(groups, os.path.join(a.out, "sensitivity.png"))
+        print(f"wrote {a.out}/sensitivity.png")
+        return
     if a.quick:
         a.scales, a.omegas, a.seeds, a.steps = [0.3, 1.0, 3.0], a.omegas[:1], 1, 300
     ctrls = [load_controller("cpg", a.cpg)]

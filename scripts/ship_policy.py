@@ -1,0 +1,53 @@
+#!/usr/bin/env python
+"""Ship a trained policy into zoo/NAME: the exported checkpoint (no optimizer state), config, progress.csv,
+curve.png and provenance.json (command, seed, steps, wall time, git commit, env-steps/s, final training return
+and the evaluation's numbers).  Run scripts/evaluate.py on zoo/NAME/checkpoint.pt --out zoo/NAME/eval first."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _cli import run  # noqa: E402
+
+
+def main() -> None:
+    import json
+
+    from cpgbench.evaluator import read_csv
+    from cpgbench.io import atomic_write_json
+    from learned.checkpoint import export_checkpoint
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--run", required=True, help="the training run's --out folder")
+    ap.add_argument("--name", required=True)
+    ap.add_argument("--note", default="")
+    a = ap.parse_args()
+    dst = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo", a.name)
+    os.makedirs(dst, exist_ok=True)
+    ck = export_checkpoint(os.path.join(a.run, "checkpoint.pt"), os.path.join(dst, "checkpoint.pt"))
+    for f in ("progress.csv", "curve.png"):
+        shutil.copy(os.path.join(a.run, f), os.path.join(dst, f))
+    with open(os.path.join(dst, "config.json"), "w") as f:
+        json.dump(ck["config"], f, indent=2)
+    ev = os.path.join(dst, "eval", "eval.csv")
+    recs = read_csv(ev) if os.path.exists(ev) else []
+    rets = [r for r, _, _ in ck.get("ep_stats", [])]
+    prov = {**ck["provenance"], "timesteps": ck["timesteps"], "seed": ck["config"]["seed"],
+            "final_training_return_last100": sum(rets) / len(rets) if rets else None, "note": a.note}
+    if recs:
+        per_omega = {}
+        for r in recs:
+            per_omega.setdefault(r["omega"], []).append(r["progress_return"] / r["steps"])
+        prov["min_progress_per_step"] = min(sum(v) / len(v) for v in per_omega.values())
+        prov["walks"] = all(not r["fell"] for r in recs) and prov["min_progress_per_step"] > 0.5
+        prov["evaluation"] = "eval/eval.csv (scripts/evaluate.py, see eval/summary.json)"
+    atomic_write_json(os.path.join(dst, "provenance.json"), prov)
+    print(json.dumps(prov, indent=2))
+
+
+if __name__ == "__main__":
+    run(main)
