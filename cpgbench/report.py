@@ -75,12 +75,17 @@ def build_report(entries: dict[str, dict], out: str) -> dict:
         for a in trq:
             for b in pos:
                 pa, pb = torque[a]["power_per_progress"][0], torque[b]["power_per_progress"][0]
+                ca = np.nanmean([r["cost_of_transport"] for r in entries[a]["records"]])
+                cb = np.nanmean([r["cost_of_transport"] for r in entries[b]["records"]])
                 ta = np.mean([r["mean_abs_torque"] for r in entries[a]["records"]])
                 tb = np.mean([r["mean_abs_torque"] for r in entries[b]["records"]])
-                verdict = "supported" if pa < pb and ta < tb else "not supported"
-                claims.append(f"- *The learned policy is more power-efficient than the CPG* ({a} vs {b}): mean power "
-                              f"per unit progress {pa:.3g} vs {pb:.3g}, mean |tau| {ta:.3g} vs {tb:.3g} N·m: "
-                              f"**{verdict}**.")
+                eff = "supported" if pa < pb and ca < cb else ("mixed" if pa < pb or ca < cb else "not supported")
+                claims.append(f"- *The learned policy is more power-efficient than the CPG* ({a} vs {b}): mean "
+                              f"mechanical power per unit progress {pa:.3g} vs {pb:.3g}, cost of transport "
+                              f"{ca:.3g} vs {cb:.3g} (means over the omegas): **{eff}**.")
+                less = "supported" if ta < tb else "not supported"
+                claims.append(f"- *The learned policy uses less torque than the CPG* ({a} vs {b}): mean |tau| "
+                              f"{ta:.3g} vs {tb:.3g} N·m: **{less}**.")
     for n in trq:
         if entries[n]["describe"].get("config", {}).get("variant") == "cvae":
             s = torque[n]["tracking"]["slope_vs_cycle"]
