@@ -45,6 +45,11 @@ def main() -> None:
         prov["min_progress_per_step"] = min(sum(v) / len(v) for v in per_omega.values())
         prov["walks"] = all(not r["fell"] for r in recs) and prov["min_progress_per_step"] > 0.5
         prov["evaluation"] = "eval/eval.csv (scripts/evaluate.py, see eval/summary.json)"
+        summ = os.path.join(dst, "eval", "summary.json")
+        if os.path.exists(summ):
+            trk = json.load(open(summ))["tracking"]
+            prov["tracking"] = trk
+            prov["modulates"] = bool(trk.get("monotonic")) and (trk.get("slope_vs_cycle") or 0) >= 0.5
     atomic_write_json(os.path.join(dst, "provenance.json"), prov)
     print(json.dumps(prov, indent=2))
 

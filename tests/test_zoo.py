@@ -24,3 +24,18 @@ def test_shipped_policy_loads_evaluates_and_matches_its_provenance(path):
         assert not r["fell"]
         if prov.get("walks", False):  # the README's claim: it walks forward
             assert r["progress_return"] > 0.3 * 300 * prov["min_progress_per_step"]
+
+
+MODULATING = [p for p in CHECKPOINTS
+              if json.load(open(os.path.join(os.path.dirname(p), "provenance.json"))).get("modulates", False)]
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("path", MODULATING, ids=[os.path.basename(os.path.dirname(p)) for p in MODULATING])
+def test_shipped_cvae_still_modulates_its_gait_frequency(path):
+    """Observed gait frequency at omega 25 clearly above the one at 10, both near the oscillator's."""
+    ctrl = LearnedController(path)
+    lo, hi = evaluate(ctrl, [10.0, 25.0], seeds=[0], steps=400)
+    assert hi["observed_omega"] > 1.5 * lo["observed_omega"]
+    for r in (lo, hi):
+        assert r["observed_omega"] == pytest.approx(r["cycle_omega"], rel=0.25)
