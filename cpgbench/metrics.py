@@ -142,7 +142,8 @@ def effort_summary(torque, joint_vel, dt: float, distance: float | None = None, 
     tau = np.asarray(torque, dtype=float)
     qd = np.asarray(joint_vel, dtype=float)
     if tau.shape != qd.shape or tau.ndim != 2:
-        raise CpgbenchError(f"torque and joint_vel must be (T, joints) arrays of one shape, got {tau.shape}, {qd.shape}")
+        raise CpgbenchError(
+            f"torque and joint_vel must be (T, joints) arrays of one shape, got {tau.shape}, {qd.shape}")
     dt = _check_dt(dt)
     if len(tau) == 0:
         return {"mean_abs_torque": np.nan, "mean_sq_torque": np.nan, "mean_power": np.nan, "cost_of_transport": np.nan}

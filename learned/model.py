@@ -110,7 +110,7 @@ class Agent(nn.Module):
         x = obs if self.rep is None else torch.cat([obs, self.scale_omega(omega)], -1)
         return self.value_net(x).squeeze(-1)
 
-    def neg_elbo(self, obs, prev_obs, has_prev, omega, sigma_o: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def neg_elbo(self, obs, prev_obs, has_prev, omega, sigma_o: float) -> tuple[torch.Tensor, ...]:
         """Negative ELBO of Eq. 3.8 per sample, and its KL and reconstruction parts.
 
         KL(q(s_t | o_t) || N(s_hat_t, sigma_o^2 I)) with s_hat_t = euler_step(mu(o_{t-1})): the Markov prior of

@@ -82,9 +82,3 @@ class LearnedController:
     def describe(self) -> dict:
         return {"name": self.name, "file": self.path, "config": self.cfg.to_dict(), "timesteps": self.timesteps,
                 "provenance": self.provenance}
-
-    def __getstate__(self):
-        return self.__dict__
-
-    def __setstate__(self, d):
-        self.__dict__.update(d)

@@ -21,7 +21,6 @@ from __future__ import annotations
 import csv
 import os
 import time
-from dataclasses import replace
 
 import numpy as np
 import torch
@@ -31,8 +30,8 @@ from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError
 from cpgbench.io import provenance
 from cpgbench.vector import BatchVectorEnv
-from learned.clock import advance, project_to_cycle
 from learned.checkpoint import build_agent, load_checkpoint, save_checkpoint
+from learned.clock import advance, project_to_cycle
 from learned.config import TrainConfig
 from learned.gae import compute_gae
 from learned.normalize import Normalizer
@@ -306,5 +305,3 @@ class Trainer:
 def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True) -> dict:
     return Trainer(cfg, out, resume=resume, progress=progress).train()
 
-
-__all__ = ["Trainer", "train", "replace"]

@@ -67,8 +67,9 @@ def main() -> None:
     for name, s in summary["controllers"].items():
         print(f"{name} ({s['gain_kind']}):")
         for w, d in s["by_omega"].items():
+            lo, hi = d["scales_keeping_80pct"]
             print(f"  omega {w}: relative progress {d['relative_progress_min']:.2f}..{d['relative_progress_max']:.2f}"
-                  f" over the sweep; >= 80 % for scales {d['scales_keeping_80pct'][0]:g}..{d['scales_keeping_80pct'][1]:g}")
+                  f" over the sweep; >= 80 % for scales {lo:g}..{hi:g}")
     print(f"wrote {a.out}/sensitivity.csv, sensitivity.png, summary.json")
 
 

@@ -4,7 +4,7 @@ import os
 import numpy as np
 import pytest
 
-from baselines.cpg import DT, FORMS, CPGConfig, CPGController, cpg_derivative, load_cpg, params_from_unit, trot_phases
+from baselines.cpg import DT, FORMS, CPGConfig, CPGController, cpg_derivative, load_cpg, trot_phases
 from baselines.optimize import INITIAL_PARAMS, OptimizeConfig, optimize
 from cpgbench.errors import CpgbenchError
 from cpgbench.evaluator import evaluate

@@ -35,7 +35,8 @@ def test_fast_step_matches_stock_over_full_episodes(env_id):
             assert s1[2:4] == s3[2:4]
             for k in ("alive", "progress", "electricity", "joints_at_limit", "contacts", "torque"):
                 np.testing.assert_allclose(s1[4][k], s2[4][k], rtol=1e-6, atol=1e-6)
-            assert sum(s1[4][k] for k in ("alive", "progress", "electricity", "joints_at_limit")) == pytest.approx(s1[1])
+            terms = ("alive", "progress", "electricity", "joints_at_limit")
+            assert sum(s1[4][k] for k in terms) == pytest.approx(s1[1])
             if s1[2] or s1[3]:
                 break
 
