@@ -168,31 +168,24 @@ class LocomotionEnv(gymnasium.Env):
         self.joint_upper = np.array([j.upperLimit for j in joints])
         self.max_torque = np.array([r.power * j.power_coef for j in joints])
         self._joint_range = self.joint_upper - self.joint_lower
-        # parts in the stock dict's order: (kind, index); kind 0 = link of the robot, 1 = robot base, 2 = static
+        # the stock body position is the mean over every part, the floor included; on the hot path it is the
+        # robot's link positions (one getLinkStates call) + the base, counted n_base times + the static parts'
         self._part_links: list[int] = []
-        kinds = []
-        static = []
+        self._n_base, self._static_sx, self._static_sy = 0, 0.0, 0.0
         for part in r.parts.values():
-            body = part.bodies[part.bodyIndex]
-            if body == self._body and part.bodyPartIndex >= 0:
-                kinds.append((0, len(self._part_links)))
+            if part.bodies[part.bodyIndex] != self._body:  # the floor: static, read once
+                x, y, _ = part.current_position()
+                self._static_sx += float(x)
+                self._static_sy += float(y)
+            elif part.bodyPartIndex >= 0:
                 self._part_links.append(part.bodyPartIndex)
-            elif body == self._body:
-                kinds.append((1, 0))
-            else:  # the floor: static, read once
-                kinds.append((2, len(static)))
-                static.append(part.current_position())
-        self._part_kinds = kinds
-        self._static_xyz = np.array(static).reshape(-1, 3)
-        # the parts' mean position on the hot path: static parts summed once, base counted n_base times
-        self._n_parts = len(kinds)
-        self._n_base = sum(1 for k, _ in kinds if k == 1)
-        self._static_sx = float(self._static_xyz[:, 0].sum()) if len(static) else 0.0
-        self._static_sy = float(self._static_xyz[:, 1].sum()) if len(static) else 0.0
+            else:
+                self._n_base += 1
+        self._n_parts = len(r.parts)
         tb = r.robot_body.bodyPartIndex
-        self._torso_link = self._part_links.index(tb) if tb >= 0 else -1
         if tb >= 0 and tb not in self._part_links:  # pragma: no cover - both robots list the torso as a part
             raise CpgbenchError(f"{self.env_id}: torso link {tb} is not among the parts")
+        self._torso_link = self._part_links.index(tb) if tb >= 0 else -1
         self._foot_of_link = {f.bodyPartIndex: i for i, f in enumerate(r.feet)}
         self._ground = set(st.ground_ids)
         self._zeros = [0.0] * len(self._jidx)

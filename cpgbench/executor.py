@@ -55,7 +55,39 @@ def _noop(x):
     return x
 
 
-class LocalExecutor(SerialExecutor):
+class _RetryingExecutor(SerialExecutor):
+    """The retry loop both pools share: results kept by task index, unfinished tasks rerun after a death."""
+
+    retries = 2
+
+    def _run(self, fn: Callable, items: list[tuple[int, Any]]):
+        """Yield (index, result) for the (index, task) items, in any order."""
+        raise NotImplementedError
+
+    def _worker_died(self, exc: BaseException) -> bool:
+        raise NotImplementedError
+
+    def map(self, fn: Callable, tasks: Iterable, progress: Callable[[int, Any], None] | None = None) -> list:
+        tasks = list(tasks)
+        results: dict[int, Any] = {}
+        for attempt in range(self.retries + 1):
+            todo = [(i, t) for i, t in enumerate(tasks) if i not in results]
+            try:
+                for i, r in self._run(fn, todo):
+                    results[i] = r
+                    if progress:
+                        progress(i, r)
+                break
+            except Exception as exc:
+                if not self._worker_died(exc):
+                    raise
+                if attempt == self.retries:
+                    raise CpgbenchError(f"{self.kind} workers died {self.retries + 1} times; "
+                                        f"{len(results)}/{len(tasks)} tasks finished") from None
+        return [results[i] for i in range(len(tasks))]
+
+
+class LocalExecutor(_RetryingExecutor):
     """A process pool (spawned workers, one torch thread each) that survives a worker's death."""
 
     kind = "local"
@@ -73,27 +105,17 @@ class LocalExecutor(SerialExecutor):
             list(self._pool.map(_noop, range(2 * self.workers)))
         return self._pool
 
-    def map(self, fn: Callable, tasks: Iterable, progress: Callable[[int, Any], None] | None = None) -> list:
-        tasks = list(tasks)
-        results: dict[int, Any] = {}
-        todo = list(range(len(tasks)))
-        for attempt in range(self.retries + 1):
-            pool = self._get_pool()
-            futs = {pool.submit(fn, tasks[i]): i for i in todo}
-            try:
-                for f in cf.as_completed(futs):
-                    results[futs[f]] = f.result()
-                    if progress:
-                        progress(futs[f], results[futs[f]])
-                break
-            except cf.process.BrokenProcessPool:
-                self._pool = None  # a worker died: rebuild the pool and retry what is unfinished
-                todo = [i for i in todo if i not in results]
-                if attempt == self.retries:
-                    raise CpgbenchError(
-                        f"worker processes died {self.retries + 1} times; {len(results)}/{len(tasks)} tasks finished"
-                    ) from None
-        return [results[i] for i in range(len(tasks))]
+    def _run(self, fn, items):
+        pool = self._get_pool()
+        futs = {pool.submit(fn, t): i for i, t in items}
+        for f in cf.as_completed(futs):
+            yield futs[f], f.result()
+
+    def _worker_died(self, exc) -> bool:
+        if isinstance(exc, cf.process.BrokenProcessPool):
+            self._pool = None  # rebuild the pool for the retry
+            return True
+        return False
 
     def close(self) -> None:
         if self._pool is not None:
@@ -101,7 +123,7 @@ class LocalExecutor(SerialExecutor):
             self._pool = None
 
 
-class RayExecutor(SerialExecutor):
+class RayExecutor(_RetryingExecutor):
     """``ray.util.multiprocessing.Pool``: the process-pool interface on a Ray cluster (or a local instance)."""
 
     kind = "ray"
@@ -115,29 +137,15 @@ class RayExecutor(SerialExecutor):
         if not ray.is_initialized():
             kw = {"address": ray_address} if ray_address else {"num_cpus": workers or os.cpu_count()}
             ray.init(ignore_reinit_error=True, log_to_driver=False, include_dashboard=False, **kw)
-        self._ray = ray
         self.workers = workers or int(ray.cluster_resources().get("CPU", 1))
         self.retries = retries
         self._pool = Pool(processes=self.workers, ray_address=ray_address)
 
-    def map(self, fn: Callable, tasks: Iterable, progress: Callable[[int, Any], None] | None = None) -> list:
-        tasks = list(tasks)
-        results: dict[int, Any] = {}
-        todo = list(range(len(tasks)))
-        for attempt in range(self.retries + 1):
-            try:
-                for i, r in zip(todo, self._pool.imap(fn, [tasks[i] for i in todo])):
-                    results[i] = r
-                    if progress:
-                        progress(i, r)
-                break
-            except Exception as exc:  # a lost actor surfaces as a Ray error: retry what is unfinished
-                if "RayActorError" not in type(exc).__name__ and "WorkerCrashed" not in type(exc).__name__:
-                    raise
-                todo = [i for i in todo if i not in results]
-                if attempt == self.retries:
-                    raise CpgbenchError(f"Ray workers died; {len(results)}/{len(tasks)} tasks finished") from None
-        return [results[i] for i in range(len(tasks))]
+    def _run(self, fn, items):
+        yield from zip([i for i, _ in items], self._pool.imap(fn, [t for _, t in items]))
+
+    def _worker_died(self, exc) -> bool:  # a lost actor or node surfaces as one of Ray's errors
+        return type(exc).__name__ in ("RayActorError", "WorkerCrashedError", "NodeDiedError", "ActorDiedError")
 
     def close(self) -> None:
         self._pool.close()

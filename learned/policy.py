@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from cpgbench.envs import robot_spec
 from cpgbench.errors import check_omega
 from cpgbench.oscillator import cycle_frequency, euler_cycle
 from learned.checkpoint import DT, build_agent, load_checkpoint
@@ -22,8 +23,7 @@ class LearnedController:
         self.agent = build_agent(self.cfg)
         self.agent.load_state_dict(ck["model"])
         self.agent.eval()
-        self.norm = Normalizer(self.agent.policy[0].in_features if self.agent.rep is None
-                               else self.agent.rep.obs_dim, 1, self.cfg.gamma)
+        self.norm = Normalizer(robot_spec(self.cfg.env_id).obs_dim, 1, self.cfg.gamma)
         self.norm.load(ck["normalizer"])
         self.env_id = self.cfg.env_id
         self.path = path

@@ -105,13 +105,10 @@ class Trainer:
         self.ep_ret = np.zeros(self.cfg.num_envs)
         self.ep_prog = np.zeros(self.cfg.num_envs)
         self.ep_len = np.zeros(self.cfg.num_envs, dtype=int)
-        self.clock = self._clock_start(self.nobs) if self.cfg.recipe == "clock" else None
+        self.clock = self._clock_start(self.nobs, self.omega) if self.cfg.recipe == "clock" else None
 
-    def _clock_start(self, nobs: np.ndarray) -> np.ndarray:
+    def _clock_start(self, nobs: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """The clock recipe's c_0: each pair of the first encoding, moved onto the limit cycle."""
-        return self._clock_start_rows(nobs, self.omega)
-
-    def _clock_start_rows(self, nobs: np.ndarray, omega: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             mu, _ = self.agent.encode(torch.as_tensor(nobs, dtype=torch.float32),
                                       torch.as_tensor(omega[:, None], dtype=torch.float32))
@@ -191,7 +188,7 @@ class Trainer:
             if use_clock:
                 self.clock = clock_next
                 if done.any():  # a new episode: its clock starts at its first encoding's phase
-                    self.clock[done] = self._clock_start_rows(nobs_next[done], self.omega[done])
+                    self.clock[done] = self._clock_start(nobs_next[done], self.omega[done])
             nobs = nobs_next
         self.nobs = nobs
         o = torch.as_tensor(nobs, dtype=torch.float32)
