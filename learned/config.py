@@ -53,7 +53,8 @@ class TrainConfig:
     # recipes "warmup-floor" (issue 6 prototype) and "clock" (learned/clock.py): the intrinsic term is
     # normalized (by the static floor, or by n_pairs * r0^2) and ramped in from 0 between these fractions of the run
     warmup_start: float = 0.2
-    warmup_end: float = 0.6
+    warmup_end: float = 0.6  # warmup_end <= warmup_start: no ramp (full weight from the first update)
+    intrinsic_norm: bool = True  # False: the raw -beta * d2 of Eq. 3.5 (ablation of the normalization)
 
     def __post_init__(self):
         robot_spec(self.env_id)
@@ -71,6 +72,8 @@ class TrainConfig:
             raise CpgbenchError("the omega list is empty: give --omegas or --omega-range")
         else:
             [check_omega(w) for w in self.omegas]
+        if not (0.0 <= self.warmup_start <= 1.0 and 0.0 <= self.warmup_end <= 1.0):
+            raise CpgbenchError(f"warmup fractions must lie in [0, 1], got {self.warmup_start}, {self.warmup_end}")
         if (self.num_envs * self.n_steps) % self.minibatches:
             raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
         if self.timesteps < self.num_envs * self.n_steps:

@@ -55,7 +55,7 @@ def static_floor(cfg: TrainConfig, omega: np.ndarray, n_pairs: int, dt: float) -
 
 
 def intrinsic_weight(cfg: TrainConfig, progress: float) -> float:
-    if cfg.recipe == "thesis":
+    if cfg.recipe == "thesis" or cfg.warmup_end <= cfg.warmup_start:
         return 1.0
     return float(np.clip((progress - cfg.warmup_start) / max(cfg.warmup_end - cfg.warmup_start, 1e-9), 0.0, 1.0))
 
@@ -159,6 +159,8 @@ class Trainer:
                 d2 = ((mu_next - pred) ** 2).sum(-1).numpy()
                 if cfg.recipe == "thesis":
                     r_i = -cfg.beta * d2
+                elif not cfg.intrinsic_norm:
+                    r_i = -cfg.beta * w_int * d2
                 elif use_clock:
                     r_i = -cfg.beta * w_int * d2 / (n_pairs * cfg.r0**2)
                 else:

@@ -16,9 +16,9 @@ def main() -> None:
     import numpy as np
 
     from cpgbench import plots
-    from cpgbench.envs import make_env
     from cpgbench.io import atomic_write_json
     from cpgbench.oscillator import euler_cycle
+    from learned.analysis import encoded_rotation
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--checkpoint", required=True)
@@ -32,28 +32,13 @@ def main() -> None:
         from cpgbench.errors import CpgbenchError
 
         raise CpgbenchError(f"{a.checkpoint} is an MLP policy: it has no encoded state")
-    env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
-    obs, _ = env.reset(seed=a.seed)
-    ctrl.reset(a.omega, a.seed)
-    states = []
-    for _ in range(a.steps):
-        action = ctrl.act(obs)
-        states.append(ctrl.last_state)
-        obs, _, term, _, _ = env.step(action)
-        if term:
-            break
-    env.close()
-    S = np.array(states, dtype=float)
-    r0, dt = ctrl.cfg.r0, 0.0165
+    m = encoded_rotation(ctrl, a.omega, a.steps, a.seed)
+    S, r0 = m.pop("states"), ctrl.cfg.r0
     x, y = S[:, 0::2], S[:, 1::2]
-    r = np.hypot(x, y)
-    ang = np.unwrap(np.arctan2(y, x), axis=0)
-    ang_vel = (ang[-1] - ang[0]) / (dt * (len(S) - 1))
-    rel = np.abs(r - r0) / r0
-    metrics = {"omega": a.omega, "steps": len(S), "cycle_frequency": ctrl.cycle_omega(a.omega),
-               "euler_map_frequency": euler_cycle(a.omega, dt, r0=r0, form=ctrl.cfg.oscillator)[1],
-               "mean_rel_radius_error": rel.mean(axis=0).tolist(), "max_rel_radius_error": rel.max(axis=0).tolist(),
-               "angular_velocity": ang_vel.tolist()}
+    rel = np.abs(np.hypot(x, y) - r0) / r0
+    ang_vel = np.array(m["angular_velocity"])
+    metrics = {**m, "cycle_frequency": m["cycle_omega"],
+               "euler_map_frequency": euler_cycle(a.omega, 0.0165, r0=r0, form=ctrl.cfg.oscillator)[1]}
     n = x.shape[1]
     cols = 7 if n > 8 else n
     rows = int(np.ceil(n / cols))

@@ -30,6 +30,11 @@ def main() -> None:
     ap.add_argument("--oscillator", choices=["thesis", "angular"], default=d.oscillator)
     ap.add_argument("--recipe", choices=RECIPES, default=d.recipe)
     ap.add_argument("--lr", type=float, default=d.lr)
+    ap.add_argument("--warmup", type=float, nargs=2, default=(d.warmup_start, d.warmup_end), metavar=("START", "END"),
+                    help="non-thesis recipes: ramp the intrinsic term in over these fractions of the run "
+                         "(END <= START: no ramp)")
+    ap.add_argument("--no-intrinsic-norm", action="store_true",
+                    help="non-thesis recipes: use the raw -beta * d2 of Eq. 3.5 (ablation)")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
@@ -44,7 +49,8 @@ def main() -> None:
     ap.add_argument("--resume", action="store_true")
     a = ap.parse_args()
     over = {"sigma_o": a.sigma_o, "oscillator": a.oscillator, "recipe": a.recipe, "lr": a.lr, "n_steps": a.n_steps,
-            "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed}
+            "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed,
+            "warmup_start": a.warmup[0], "warmup_end": a.warmup[1], "intrinsic_norm": not a.no_intrinsic_norm}
     if a.omega_range is not None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:

@@ -1,0 +1,94 @@
+"""What a trained run does, in the numbers issue 6 asks for: does it walk, does its gait follow omega, do its
+encoded states turn at the oscillator's frequency.
+
+``encoded_rotation`` runs one episode and measures, pair by pair, the encoded state's mean angular velocity
+(unwrapped phase over time) and its distance from the limit cycle; ``check_run`` evaluates a checkpoint over
+omega with the shared evaluator and scores it against explicit criteria (a :class:`Criteria`, written beside
+the result).  A run is judged on its own numbers: nothing here knows what the answer should be.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from cpgbench.envs import make_env
+from cpgbench.evaluator import evaluate
+from cpgbench.stats import tracking
+from learned.checkpoint import DT
+
+
+@dataclass(frozen=True)
+class Criteria:
+    """Issue 6's bar: walks (progress >= min_progress and no fall at every walk omega), modulates (monotonic
+    observed omega over the evaluation grid and slope vs cycle_omega >= min_slope), rotates (mean encoded
+    angular velocity within max_rotation_err of cycle_omega at the trained omegas)."""
+
+    walk_omegas: tuple[float, ...] = (10.0, 15.0, 20.0, 25.0)
+    min_progress: float = 500.0
+    min_slope: float = 0.5
+    max_rotation_err: float = 0.25
+
+
+def encoded_rotation(ctrl, omega: float, steps: int = 500, seed: int = 0) -> dict:
+    """One episode of ``ctrl`` at ``omega``: per-pair mean angular velocity and radius error of s_t."""
+    env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
+    obs, _ = env.reset(seed=seed)
+    ctrl.reset(omega, seed)
+    states = []
+    for _ in range(steps):
+        action = ctrl.act(obs)
+        states.append(ctrl.last_state)
+        obs, _, term, _, _ = env.step(action)
+        if term:
+            break
+    env.close()
+    S = np.array(states, dtype=float)
+    r0 = ctrl.cfg.r0
+    x, y = S[:, 0::2], S[:, 1::2]
+    rel = np.abs(np.hypot(x, y) - r0) / r0
+    ang = np.unwrap(np.arctan2(y, x), axis=0)
+    ang_vel = (ang[-1] - ang[0]) / (DT * max(len(S) - 1, 1))
+    cyc = ctrl.cycle_omega(omega)
+    return {"omega": float(omega), "steps": len(S), "cycle_omega": float(cyc), "states": S,
+            "angular_velocity": ang_vel.tolist(), "mean_angular_velocity": float(ang_vel.mean()),
+            "rotation_rel_err": float(abs(ang_vel.mean() - cyc) / cyc),
+            "mean_rel_radius_error": rel.mean(axis=0).tolist(), "max_rel_radius_error": rel.max(axis=0).tolist()}
+
+
+def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int = 1000, executor=None,
+              progress=None) -> dict:
+    """Evaluate ``ctrl`` over ``omegas`` x ``seeds`` and score it; returns records, per-omega means and verdicts."""
+    grid = sorted(set(float(w) for w in omegas) | set(criteria.walk_omegas))
+    recs = evaluate(ctrl, grid, range(seeds), steps, executor=executor, progress=progress)
+    per_omega = {}
+    for w in grid:
+        rs = [r for r in recs if r["omega"] == w]
+        per_omega[w] = {"progress": float(np.mean([r["progress_return"] for r in rs])),
+                        "min_progress": float(np.min([r["progress_return"] for r in rs])),
+                        "falls": int(sum(r["fell"] for r in rs)),
+                        "observed_omega": float(np.mean([r["observed_omega"] for r in rs])),
+                        "cycle_omega": float(rs[0]["cycle_omega"]),
+                        "mean_abs_torque": float(np.mean([r["mean_abs_torque"] for r in rs]))}
+    trained = list(getattr(ctrl, "trained_omegas", ()))
+    trk = tracking(recs, trained)
+    rot = {}
+    if ctrl.agent.rep is not None:
+        for w in trained:
+            e = encoded_rotation(ctrl, w, steps=min(steps, 500))
+            e.pop("states")
+            rot[w] = e
+    return {"criteria": asdict(criteria), "per_omega": per_omega, "tracking": trk, "rotation": rot,
+            **score(per_omega, trk, rot, criteria), "records": recs}
+
+
+def score(per_omega: dict, trk: dict, rot: dict, criteria: Criteria) -> dict[str, bool]:
+    """The verdicts: walks, modulates, rotates, and passes (all three)."""
+    walks = all(w in per_omega and per_omega[w]["min_progress"] >= criteria.min_progress
+                and per_omega[w]["falls"] == 0 for w in criteria.walk_omegas)
+    slope = trk.get("slope_vs_cycle", float("nan"))
+    modulates = bool(trk.get("monotonic")) and bool(np.isfinite(slope)) and slope >= criteria.min_slope
+    rotates = bool(rot) and all(v["rotation_rel_err"] <= criteria.max_rotation_err for v in rot.values())
+    return {"walks": bool(walks), "modulates": bool(modulates), "rotates": bool(rotates),
+            "passes": bool(walks and modulates and rotates)}
