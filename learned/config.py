@@ -10,6 +10,11 @@ from cpgbench.oscillator import FORMS, R0
 
 VARIANTS = ("cvae", "vae", "mlp")
 RECIPES = ("thesis", "warmup-floor", "clock")
+DEFAULT_RECIPE = "clock"  # the scripts' default: the recipe that walks and modulates (README, issue 6)
+# What a non-thesis recipe changes besides its own mechanism: omega read as the cycle's angular frequency
+# (the thesis reads Eq. 2.1 so) and beta applied to the normalized intrinsic term.  `thesis` is Table 4.2.
+RECIPE_DEFAULTS = {"thesis": {}, "warmup-floor": {"oscillator": "angular", "beta": 1.0},
+                   "clock": {"oscillator": "angular", "beta": 1.0}}
 
 # Table 4.2: (timesteps, beta, lambda) per env and representation variant
 TABLE_4_2 = {
@@ -98,8 +103,14 @@ class TrainConfig:
         return TrainConfig(**{k: v for k, v in d.items() if k in fields})
 
 
-def table_defaults(env_id: str, variant: str, **overrides) -> TrainConfig:
-    """A config with Table 4.2's timesteps, beta and lambda for (env, variant); MLP uses the CVAE budget."""
+def table_defaults(env_id: str, variant: str, recipe: str = "thesis", **overrides) -> TrainConfig:
+    """A config with Table 4.2's timesteps, beta and lambda for (env, variant) — MLP uses the CVAE budget —
+    then the recipe's own defaults (:data:`RECIPE_DEFAULTS`), then ``overrides``."""
+    robot_spec(env_id)
+    if recipe not in RECIPES:
+        raise CpgbenchError(f"unknown recipe {recipe!r}; choose one of {', '.join(RECIPES)}")
+    if variant not in VARIANTS:
+        raise CpgbenchError(f"unknown variant {variant!r}; choose one of {', '.join(VARIANTS)}")
     steps, beta, lam = TABLE_4_2[(env_id, "cvae" if variant == "mlp" else variant)]
-    base = TrainConfig(env_id=env_id, variant=variant, timesteps=steps, beta=beta, lam=lam)
-    return replace(base, **overrides)
+    base = TrainConfig(env_id=env_id, variant=variant, timesteps=steps, beta=beta, lam=lam, recipe=recipe)
+    return replace(base, **{**RECIPE_DEFAULTS[recipe], **overrides})

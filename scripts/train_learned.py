@@ -13,7 +13,7 @@ from _cli import run  # noqa: E402
 
 def main() -> None:
     from cpgbench.envs import SUPPORTED_ENVS
-    from learned.config import RECIPES, VARIANTS, TrainConfig, table_defaults
+    from learned.config import DEFAULT_RECIPE, RECIPES, VARIANTS, TrainConfig, table_defaults
     from learned.trainer import train
 
     d = TrainConfig()
@@ -24,11 +24,15 @@ def main() -> None:
     g.add_argument("--omegas", type=float, nargs="*", default=None, help="discrete uniform p(omega)")
     g.add_argument("--omega-range", type=float, nargs=2, default=None, metavar=("LO", "HI"))
     ap.add_argument("--timesteps", type=int, default=None, help="default: Table 4.2")
-    ap.add_argument("--beta", type=float, default=None, help="default: Table 4.2")
+    ap.add_argument("--beta", type=float, default=None,
+                    help="default: Table 4.2 with --recipe thesis, 1.0 (on the normalized term) otherwise")
     ap.add_argument("--lam", type=float, default=None, help="default: Table 4.2")
     ap.add_argument("--sigma-o", type=float, default=d.sigma_o)
-    ap.add_argument("--oscillator", choices=["thesis", "angular"], default=d.oscillator)
-    ap.add_argument("--recipe", choices=RECIPES, default=d.recipe)
+    ap.add_argument("--oscillator", choices=["thesis", "angular"], default=None,
+                    help="Eq. 2.1 as printed or omega as angular frequency (default: thesis with --recipe thesis, "
+                         "angular otherwise)")
+    ap.add_argument("--recipe", choices=RECIPES, default=DEFAULT_RECIPE,
+                    help="thesis: as printed (Table 4.2); clock (default): see README 'The learned family'")
     ap.add_argument("--lr", type=float, default=d.lr)
     ap.add_argument("--warmup", type=float, nargs=2, default=(d.warmup_start, d.warmup_end), metavar=("START", "END"),
                     help="non-thesis recipes: ramp the intrinsic term in over these fractions of the run "
@@ -48,20 +52,17 @@ def main() -> None:
     ap.add_argument("--out", default=None)
     ap.add_argument("--resume", action="store_true")
     a = ap.parse_args()
-    over = {"sigma_o": a.sigma_o, "oscillator": a.oscillator, "recipe": a.recipe, "lr": a.lr, "n_steps": a.n_steps,
+    over = {"sigma_o": a.sigma_o, "lr": a.lr, "n_steps": a.n_steps,
             "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed,
             "warmup_start": a.warmup[0], "warmup_end": a.warmup[1], "intrinsic_norm": not a.no_intrinsic_norm}
     if a.omega_range is not None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:
         over["omegas"] = tuple(a.omegas)
-    for k in ("timesteps", "beta", "lam"):
+    for k in ("timesteps", "beta", "lam", "oscillator"):
         if getattr(a, k) is not None:
             over[k] = getattr(a, k)
-    from cpgbench.envs import robot_spec
-
-    robot_spec(a.env)
-    cfg = table_defaults(a.env, a.variant, **over)
+    cfg = table_defaults(a.env, a.variant, a.recipe, **over)
     out = a.out or os.path.join("runs", f"{a.env.split('Bullet')[0].lower()}-{a.variant}-s{a.seed}")
     if a.seeds:
         from cpgbench.executor import make_executor

@@ -6,9 +6,9 @@ from cpgbench.errors import CpgbenchError
 from cpgbench.evaluator import evaluate
 from cpgbench.oscillator import euler_step
 from learned.checkpoint import build_agent, load_checkpoint
-from learned.config import TrainConfig
+from learned.config import TrainConfig, table_defaults
 from learned.policy import LearnedController
-from learned.trainer import static_floor, train
+from learned.trainer import intrinsic_weight, static_floor, train
 
 TINY = dict(num_envs=2, n_steps=64, minibatches=4, epochs=2, workers=0, checkpoint_every=2)
 
@@ -56,6 +56,27 @@ def test_bad_configs():
         TrainConfig(variant="gan")
     with pytest.raises(CpgbenchError, match="not found"):
         load_checkpoint("/nonexistent/checkpoint.pt")
+    with pytest.raises(CpgbenchError, match="warmup"):
+        TrainConfig(warmup_start=0.2, warmup_end=1.5)
+
+
+def test_recipe_defaults_keep_table_4_2_for_the_thesis_recipe():
+    t = table_defaults("AntBulletEnv-v0", "cvae", "thesis")
+    assert (t.timesteps, t.beta, t.lam, t.oscillator, t.recipe) == (3_000_000, 10.0, 0.007, "thesis", "thesis")
+    c = table_defaults("AntBulletEnv-v0", "cvae", "clock")
+    assert (c.timesteps, c.beta, c.lam, c.oscillator, c.recipe) == (3_000_000, 1.0, 0.007, "angular", "clock")
+    v = table_defaults("HalfCheetahBulletEnv-v0", "vae", "clock", beta=2.0)  # an explicit option wins
+    assert (v.timesteps, v.beta, v.lam) == (3_500_000, 2.0, 0.007)
+    with pytest.raises(CpgbenchError, match="recipe"):
+        table_defaults("AntBulletEnv-v0", "cvae", "magic")
+
+
+def test_intrinsic_weight_ramp_and_its_ablation():
+    ramp = TrainConfig(recipe="clock", warmup_start=0.2, warmup_end=0.6)
+    assert [intrinsic_weight(ramp, p) for p in (0.0, 0.2, 0.4, 0.6, 0.9)] == pytest.approx([0, 0, 0.5, 1, 1])
+    flat = TrainConfig(recipe="clock", warmup_start=0.0, warmup_end=0.0)  # --warmup 0 0: no ramp
+    assert [intrinsic_weight(flat, p) for p in (0.0, 0.5)] == [1.0, 1.0]
+    assert intrinsic_weight(TrainConfig(recipe="thesis"), 0.0) == 1.0
 
 
 @pytest.mark.slow

@@ -1,0 +1,103 @@
+#!/usr/bin/env python
+"""The zoo's results table, computed from what each zoo/<name>/ holds (config, provenance, eval/eval.csv,
+eval/summary.json) — nothing typed by hand.  Prints it, and with --write replaces the table between the
+``<!-- zoo-table -->`` markers of zoo/README.md.
+
+  python scripts/zoo_table.py --write
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _cli import run  # noqa: E402
+
+ZOO = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo")
+BEGIN, END = "<!-- zoo-table -->", "<!-- /zoo-table -->"
+HEAD = ["name", "controller", "env", "p(omega)", "form", "budget", "training return", "eval progress min / mean",
+        "falls", "slope vs cycle", "err vs cycle: trained / untrained", "err vs omega: trained / untrained",
+        "mean abs torque"]
+
+
+def _pct(x) -> str:
+    return "—" if x is None else f"{100 * x:.1f} %"
+
+
+def _p_omega(cfg: dict) -> str:
+    if cfg.get("omega_range"):
+        lo, hi = cfg["omega_range"]
+        return f"U({lo:g}, {hi:g})"
+    return "{" + ", ".join(f"{w:g}" for w in cfg.get("omegas", ())) + "}" if cfg.get("omegas") else "—"
+
+
+def row(name: str) -> list[str] | None:
+    from cpgbench.evaluator import read_csv
+
+    d = os.path.join(ZOO, name)
+    ev, summ = os.path.join(d, "eval", "eval.csv"), os.path.join(d, "eval", "summary.json")
+    if not os.path.exists(ev) or not os.path.exists(summ):
+        return None
+    recs = read_csv(ev)
+    trk = json.load(open(summ))["tracking"]
+    if os.path.exists(os.path.join(d, "cpg.json")):
+        cpg = json.load(open(os.path.join(d, "cpg.json")))
+        opt = cpg["optimize"]
+        kind, env, form = "CPG (CMA-ES)", cpg["env"], cpg["config"]["form"]
+        p_omega = "{" + ", ".join(f"{w:g}" for w in opt["omegas"]) + "}"
+        budget = f"{cpg['provenance']['generations']} gen x {opt['popsize']}"
+        train_ret = f"fitness {cpg['best_fitness']:.0f}"
+        slope_note = ""
+    else:
+        cfg = json.load(open(os.path.join(d, "config.json")))
+        prov = json.load(open(os.path.join(d, "provenance.json")))
+        kind = cfg["variant"].upper() + (f", {cfg['recipe']} recipe" if cfg["variant"] != "mlp" else " (PPO)")
+        env, form = cfg["env_id"], cfg["oscillator"] if cfg["variant"] != "mlp" else "—"
+        p_omega = _p_omega(cfg) if cfg["variant"] != "mlp" else "—"
+        budget = f"{prov['timesteps'] / 1e6:.2f}M steps, seed {cfg['seed']}"
+        r = prov.get("final_training_return_last100")
+        train_ret = "—" if r is None else f"{r:.0f}"
+        slope_note = "" if cfg["variant"] != "mlp" else " (no oscillator)"
+    ws = sorted({r["omega"] for r in recs})
+    prog = [sum(r["progress_return"] for r in recs if r["omega"] == w) / sum(r["omega"] == w for r in recs) for w in ws]
+    falls = sum(bool(r["fell"]) for r in recs)
+    tau = sum(r["mean_abs_torque"] for r in recs) / len(recs)
+    slope = trk.get("slope_vs_cycle")
+    return [f"[{name}]({name}/)", kind, env.replace("BulletEnv-v0", ""), p_omega, form, budget, train_ret,
+            f"{min(prog):.0f} / {sum(prog) / len(prog):.0f}", f"{falls} of {len(recs)}",
+            ("—" if slope is None or slope != slope else f"{slope:.3f}") + slope_note,
+            f"{_pct(trk.get('rel_err_cycle_trained'))} / {_pct(trk.get('rel_err_cycle_untrained'))}",
+            f"{_pct(trk.get('rel_err_omega_trained'))} / {_pct(trk.get('rel_err_omega_untrained'))}",
+            f"{tau:.0f} N·m"]
+
+
+def table() -> str:
+    rows = [r for n in sorted(os.listdir(ZOO)) if os.path.isdir(os.path.join(ZOO, n)) and (r := row(n))]
+    lines = ["| " + " | ".join(HEAD) + " |", "|" + "---|" * len(HEAD)]
+    return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
+
+
+def main() -> None:
+    from cpgbench.errors import CpgbenchError
+    from cpgbench.io import atomic_write_text
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--write", action="store_true", help="update zoo/README.md in place")
+    a = ap.parse_args()
+    t = table()
+    print(t)
+    if a.write:
+        path = os.path.join(ZOO, "README.md")
+        text = open(path).read()
+        if BEGIN not in text or END not in text:
+            raise CpgbenchError(f"{path} has no {BEGIN} ... {END} markers")
+        head, rest = text.split(BEGIN, 1)
+        atomic_write_text(path, head + BEGIN + "\n" + t + END + rest.split(END, 1)[1])
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    run(main)
