@@ -39,3 +39,15 @@ def test_shipped_cvae_still_modulates_its_gait_frequency(path):
     assert hi["observed_omega"] > 1.5 * lo["observed_omega"]
     for r in (lo, hi):
         assert r["observed_omega"] == pytest.approx(r["cycle_omega"], rel=0.25)
+
+
+def test_zoo_readme_table_is_the_one_computed_from_the_entries():
+    """The zoo table is regenerated from the shipped files (scripts/zoo_table.py --write), never typed by hand."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("zoo_table", os.path.join(ZOO, "..", "scripts", "zoo_table.py"))
+    zt = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(zt)
+    text = open(os.path.join(ZOO, "README.md")).read()
+    shipped = text.split(zt.BEGIN, 1)[1].split(zt.END, 1)[0].strip()
+    assert shipped == zt.table().strip(), "zoo/README.md is stale: run python scripts/zoo_table.py --write"
