@@ -28,7 +28,7 @@ from baselines.cpg import ENV_ID, PARAM_NAMES, CPGConfig, CPGController, params_
 from cpgbench.errors import CpgbenchError, check_omegas
 from cpgbench.evaluator import EpisodeTask, run_episode
 from cpgbench.executor import make_executor
-from cpgbench.io import atomic_savez, atomic_write_json, atomic_write_text, provenance
+from cpgbench.io import atomic_savez, atomic_write_json, atomic_write_text, git_commit, provenance
 
 # a hand-set starting point: a modest trot (CMA-ES picks directions and sizes from here)
 INITIAL_PARAMS = {
@@ -131,6 +131,7 @@ def plot_convergence(rows: list[dict], path: str) -> None:
 def optimize(cfg: OptimizeConfig, out: str, workers: int = 2, executor_kind: str = "local",
              resume: bool = False, ray_address: str | None = None, progress: bool = True) -> dict:
     """Run (or resume) CMA-ES; writes cpg.json, history.csv, convergence.png and es_state.npz to ``out``."""
+    code_commit = git_commit()  # the code that runs is the code at start: HEAD may move during a long run
     state_path = os.path.join(out, "es_state.npz")
     cfg_path = os.path.join(out, "config.json")
     X_all, F_all, P_all, rows = [], [], [], []
@@ -176,10 +177,10 @@ def optimize(cfg: OptimizeConfig, out: str, workers: int = 2, executor_kind: str
     finally:
         bar.close()
         ex.close()
-    return write_result(cfg, out, X_all, F_all, P_all, rows, workers, executor_kind)
+    return write_result(cfg, out, X_all, F_all, P_all, rows, workers, executor_kind, code_commit)
 
 
-def write_result(cfg, out, X_all, F_all, P_all, rows, workers, executor_kind) -> dict:
+def write_result(cfg, out, X_all, F_all, P_all, rows, workers, executor_kind, code_commit: str | None = None) -> dict:
     Fs, Ps, Xs = np.concatenate(F_all), np.concatenate(P_all), np.concatenate(X_all)
     i = int(np.argmax(Fs))
     wall = rows[-1]["wall_s"] if rows else 0.0
@@ -196,7 +197,8 @@ def write_result(cfg, out, X_all, F_all, P_all, rows, workers, executor_kind) ->
         "best_generation": int(i // cfg.popsize + 1),
         "per_omega_progress": {str(w): float(p) for w, p in zip(cfg.omegas, Ps[i])},
         "provenance": provenance(
-            seed=cfg.seed, generations=len(F_all), evaluations=n_eval, episodes=episodes,
+            seed=cfg.seed, git_commit=code_commit or git_commit(), generations=len(F_all), evaluations=n_eval,
+            episodes=episodes,
             env_steps=episodes * cfg.steps, wall_time_s=wall, workers=workers, executor=executor_kind,
             candidates_per_s=round(n_eval / wall, 3) if wall else None,
             env_steps_per_s=round(episodes * cfg.steps / wall, 1) if wall else None,

@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError
-from cpgbench.io import provenance
+from cpgbench.io import git_commit, provenance
 from cpgbench.vector import BatchVectorEnv
 from learned.checkpoint import build_agent, load_checkpoint, save_checkpoint
 from learned.clock import advance, project_to_cycle
@@ -74,6 +74,9 @@ class Trainer:
         self.opt = torch.optim.Adam(self.agent.parameters(), lr=cfg.lr, eps=1e-5, foreach=True)
         self.norm = Normalizer(self.obs_dim, cfg.num_envs, cfg.gamma)
         self.gen = torch.Generator().manual_seed(cfg.seed)
+        # the code that runs is the code at start: HEAD may move while a long run goes on
+        self.commits: list[str] = []
+        self.code_commit = git_commit()
         if resume:
             if not os.path.exists(self.ckpt_path):
                 raise CpgbenchError(f"--resume: no checkpoint at {self.ckpt_path}")
@@ -85,7 +88,11 @@ class Trainer:
             torch.set_rng_state(ck["torch_rng"])
             self.gen.set_state(ck["gen_rng"])
             self.ep_stats = [tuple(x) for x in ck.get("ep_stats", [])]
+            old = ck.get("provenance", {})
+            self.commits = list(old.get("git_commits", [old["git_commit"]] if "git_commit" in old else []))
         os.makedirs(out, exist_ok=True)
+        if not self.commits or self.commits[-1] != self.code_commit:
+            self.commits.append(self.code_commit)  # one entry per resumed segment that ran other code
         self.envs = BatchVectorEnv(cfg.env_id, cfg.num_envs, workers=cfg.workers)
         self.dt = 0.0165
         self._rows: list[dict] = self._read_log() if resume else []
@@ -248,7 +255,8 @@ class Trainer:
 
     def save(self) -> None:
         prov = provenance(seed=self.cfg.seed, timesteps=self.timesteps, wall_time_s=round(self.wall, 1),
-                          env_steps_per_s=round(self.timesteps / max(self.wall, 1e-9), 1))
+                          env_steps_per_s=round(self.timesteps / max(self.wall, 1e-9), 1),
+                          git_commit=self.code_commit, git_commits=self.commits)
         save_checkpoint(self.ckpt_path, {
             "model": self.agent.state_dict(), "optimizer": self.opt.state_dict(), "normalizer": self.norm.state(),
             "config": self.cfg.to_dict(), "update": self.update_i, "timesteps": self.timesteps,
