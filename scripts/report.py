@@ -31,7 +31,9 @@ def main() -> None:
         from cpgbench.errors import CpgbenchError
 
         raise CpgbenchError("give at least one --cpg FILE or --checkpoint FILE")
-    ctrls = [load_controller("cpg", p) for p in a.cpg] + [load_controller("learned", p) for p in a.checkpoint]
+    # a learned policy is named by its folder (zoo/ant-cvae-clock -> ant-cvae-clock): variants repeat
+    ctrls = [load_controller("cpg", p) for p in a.cpg] + [
+        load_controller("learned", p, name=os.path.basename(os.path.dirname(os.path.abspath(p)))) for p in a.checkpoint]
     names = {}
     for c in ctrls:
         base, k = c.name, 2
