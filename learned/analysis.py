@@ -23,12 +23,14 @@ from learned.checkpoint import DT
 class Criteria:
     """Issue 6's bar: walks (progress >= min_progress and no fall at every walk omega), modulates (monotonic
     observed omega over the evaluation grid and slope vs cycle_omega >= min_slope), rotates (mean encoded
-    angular velocity within max_rotation_err of cycle_omega at the trained omegas)."""
+    angular velocity within max_rotation_err of cycle_omega at the trained omegas, measured over an episode of
+    at least min_rotation_steps — a policy that falls at once has no rotation to speak of)."""
 
     walk_omegas: tuple[float, ...] = (10.0, 15.0, 20.0, 25.0)
     min_progress: float = 500.0
     min_slope: float = 0.5
     max_rotation_err: float = 0.25
+    min_rotation_steps: int = 100
 
 
 def encoded_rotation(ctrl, omega: float, steps: int = 500, seed: int = 0) -> dict:
@@ -89,6 +91,7 @@ def score(per_omega: dict, trk: dict, rot: dict, criteria: Criteria) -> dict[str
                 and per_omega[w]["falls"] == 0 for w in criteria.walk_omegas)
     slope = trk.get("slope_vs_cycle", float("nan"))
     modulates = bool(trk.get("monotonic")) and bool(np.isfinite(slope)) and slope >= criteria.min_slope
-    rotates = bool(rot) and all(v["rotation_rel_err"] <= criteria.max_rotation_err for v in rot.values())
+    rotates = bool(rot) and all(v["rotation_rel_err"] <= criteria.max_rotation_err
+                                and v["steps"] >= criteria.min_rotation_steps for v in rot.values())
     return {"walks": bool(walks), "modulates": bool(modulates), "rotates": bool(rotates),
             "passes": bool(walks and modulates and rotates)}

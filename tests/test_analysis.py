@@ -17,7 +17,7 @@ def _per_omega(progress, falls=0):
 def test_score_needs_every_walk_omega_and_no_fall():
     crit = Criteria()
     trk = {"slope_vs_cycle": 0.9, "monotonic": True}
-    rot = {10.0: {"rotation_rel_err": 0.1}, 25.0: {"rotation_rel_err": 0.2}}
+    rot = {10.0: {"rotation_rel_err": 0.1, "steps": 500}, 25.0: {"rotation_rel_err": 0.2, "steps": 500}}
     assert score(_per_omega([800, 600, 700, 900]), trk, rot, crit)["passes"]
     v = score(_per_omega([800, 150, 700, 900]), trk, rot, crit)  # one omega below the bar
     assert not v["walks"] and v["modulates"] and v["rotates"] and not v["passes"]
@@ -28,12 +28,14 @@ def test_score_needs_every_walk_omega_and_no_fall():
 def test_score_modulation_and_rotation_bars():
     crit = Criteria()
     po = _per_omega([800, 600, 700, 900])
-    rot = {10.0: {"rotation_rel_err": 0.1}}
+    rot = {10.0: {"rotation_rel_err": 0.1, "steps": 500}}
     assert not score(po, {"slope_vs_cycle": 0.4, "monotonic": True}, rot, crit)["modulates"]
     assert not score(po, {"slope_vs_cycle": 0.9, "monotonic": False}, rot, crit)["modulates"]
     assert not score(po, {"slope_vs_cycle": float("nan"), "monotonic": True}, rot, crit)["modulates"]
-    assert not score(po, {"slope_vs_cycle": 0.9, "monotonic": True}, {10.0: {"rotation_rel_err": 0.3}},
+    assert not score(po, {"slope_vs_cycle": 0.9, "monotonic": True}, {10.0: {"rotation_rel_err": 0.3, "steps": 500}},
                      crit)["rotates"]
+    assert not score(po, {"slope_vs_cycle": 0.9, "monotonic": True}, {10.0: {"rotation_rel_err": 0.1, "steps": 20}},
+                     crit)["rotates"]  # an episode that ended at once
     assert not score(po, {"slope_vs_cycle": 0.9, "monotonic": True}, {}, crit)["rotates"]  # MLP: no states
 
 

@@ -94,6 +94,9 @@ def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluat
     for k in a["model"]:
         torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
     assert a["timesteps"] == b["timesteps"] == 512
+    # provenance names the code that ran: the commit at start, once per resumed segment that ran other code
+    pa, pb = a["provenance"], b["provenance"]
+    assert pa["git_commits"] == [pa["git_commit"]] and pb["git_commits"] == [pb["git_commit"]]
     assert (full / "progress.csv").exists() and (full / "curve.png").exists()
     ctrl = LearnedController(str(full / "checkpoint.pt"))
     recs = evaluate(ctrl, [10.0, 17.5], seeds=[0], steps=50)
