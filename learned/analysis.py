@@ -15,7 +15,7 @@ import numpy as np
 
 from cpgbench.envs import make_env
 from cpgbench.evaluator import evaluate
-from cpgbench.stats import tracking
+from cpgbench.stats import by_omega, tracking
 from learned.checkpoint import DT
 
 
@@ -64,15 +64,12 @@ def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int =
     """Evaluate ``ctrl`` over ``omegas`` x ``seeds`` and score it; returns records, per-omega means and verdicts."""
     grid = sorted(set(float(w) for w in omegas) | set(criteria.walk_omegas))
     recs = evaluate(ctrl, grid, range(seeds), steps, executor=executor, progress=progress)
-    per_omega = {}
-    for w in grid:
-        rs = [r for r in recs if r["omega"] == w]
-        per_omega[w] = {"progress": float(np.mean([r["progress_return"] for r in rs])),
-                        "min_progress": float(np.min([r["progress_return"] for r in rs])),
-                        "falls": int(sum(r["fell"] for r in rs)),
-                        "observed_omega": float(np.mean([r["observed_omega"] for r in rs])),
-                        "cycle_omega": float(rs[0]["cycle_omega"]),
-                        "mean_abs_torque": float(np.mean([r["mean_abs_torque"] for r in rs]))}
+    mean = {k: by_omega(recs, k) for k in ("progress_return", "observed_omega", "cycle_omega", "mean_abs_torque")}
+    per_omega = {w: {"progress": mean["progress_return"][w][0],
+                     "min_progress": float(min(r["progress_return"] for r in recs if r["omega"] == w)),
+                     "falls": int(sum(r["fell"] for r in recs if r["omega"] == w)),
+                     "observed_omega": mean["observed_omega"][w][0], "cycle_omega": mean["cycle_omega"][w][0],
+                     "mean_abs_torque": mean["mean_abs_torque"][w][0]} for w in grid}
     trained = list(getattr(ctrl, "trained_omegas", ()))
     trk = tracking(recs, trained)
     rot = {}

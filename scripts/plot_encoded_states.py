@@ -19,6 +19,7 @@ def main() -> None:
     from cpgbench.io import atomic_write_json
     from cpgbench.oscillator import euler_cycle
     from learned.analysis import encoded_rotation
+    from learned.checkpoint import DT
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--checkpoint", required=True)
@@ -35,10 +36,10 @@ def main() -> None:
     m = encoded_rotation(ctrl, a.omega, a.steps, a.seed)
     S, r0 = m.pop("states"), ctrl.cfg.r0
     x, y = S[:, 0::2], S[:, 1::2]
-    rel = np.abs(np.hypot(x, y) - r0) / r0
+    rel = np.array(m["mean_rel_radius_error"])  # per pair, measured by encoded_rotation
     ang_vel = np.array(m["angular_velocity"])
     metrics = {**m, "cycle_frequency": m["cycle_omega"],
-               "euler_map_frequency": euler_cycle(a.omega, 0.0165, r0=r0, form=ctrl.cfg.oscillator)[1]}
+               "euler_map_frequency": euler_cycle(a.omega, DT, r0=r0, form=ctrl.cfg.oscillator)[1]}
     n = x.shape[1]
     cols = 7 if n > 8 else n
     rows = int(np.ceil(n / cols))
@@ -54,14 +55,14 @@ def main() -> None:
         ax.plot(r0 * np.cos(t), r0 * np.sin(t), "k:", lw=1)
         ax.plot(x[:, k], y[:, k], lw=0.8)
         ax.set_aspect("equal")
-        ax.set_title(f"pair {k}: |dr|/r0={rel[:, k].mean():.2f}, w={ang_vel[k]:.1f}", fontsize=7)
+        ax.set_title(f"pair {k}: |dr|/r0={rel[k]:.2f}, w={ang_vel[k]:.1f}", fontsize=7)
         ax.tick_params(labelsize=6)
     fig.suptitle(f"encoded states, omega={a.omega:g} (cycle_frequency {metrics['cycle_frequency']:.2f} rad/s)")
     fig.tight_layout()
     os.makedirs(a.out, exist_ok=True)
     plots.save(fig, os.path.join(a.out, f"encoded_states_omega{a.omega:g}.png"))
     atomic_write_json(os.path.join(a.out, f"encoded_states_omega{a.omega:g}.json"), metrics)
-    print(f"mean |r - r0|/r0 per pair: {np.round(rel.mean(axis=0).astype(float), 2).tolist()}")
+    print(f"mean |r - r0|/r0 per pair: {np.round(rel, 2).tolist()}")
     print(f"angular velocity per pair (rad/s): {np.round(ang_vel.astype(float), 2).tolist()} vs cycle_frequency "
           f"{metrics['cycle_frequency']:.2f}")
 

@@ -36,6 +36,7 @@ def _p_omega(cfg: dict) -> str:
 
 def row(name: str) -> list[str] | None:
     from cpgbench.evaluator import read_csv
+    from cpgbench.stats import by_omega
 
     d = os.path.join(ZOO, name)
     ev, summ = os.path.join(d, "eval", "eval.csv"), os.path.join(d, "eval", "summary.json")
@@ -61,8 +62,7 @@ def row(name: str) -> list[str] | None:
         r = prov.get("final_training_return_last100")
         train_ret = "—" if r is None else f"{r:.0f}"
         slope_note = "" if cfg["variant"] != "mlp" else " (no oscillator)"
-    ws = sorted({r["omega"] for r in recs})
-    prog = [sum(r["progress_return"] for r in recs if r["omega"] == w) / sum(r["omega"] == w for r in recs) for w in ws]
+    prog = [m for m, _ in by_omega(recs, "progress_return").values()]
     falls = sum(bool(r["fell"]) for r in recs)
     tau = sum(r["mean_abs_torque"] for r in recs) / len(recs)
     slope = trk.get("slope_vs_cycle")
