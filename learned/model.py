@@ -103,6 +103,14 @@ class Agent(nn.Module):
         x, mu = self.policy_input(obs, omega, clock_next)
         return self.dist_from_input(x), mu
 
+    def dist_from_mu(self, obs: torch.Tensor, mu: torch.Tensor | None, omega: torch.Tensor,
+                     clock_next: torch.Tensor | None = None) -> Normal:
+        """:meth:`dist` from an already computed encoder mean ``mu`` (``None`` for the MLP)."""
+        if self.rep is None:
+            return self.dist_from_input(obs)
+        nxt = self.predict(mu, omega) if clock_next is None else clock_next
+        return self.dist_from_input(torch.cat([mu, nxt], -1))
+
     def dist_from_input(self, x: torch.Tensor) -> Normal:
         return Normal(self.policy(x), self.log_std.exp().expand(x.shape[0], -1))
 

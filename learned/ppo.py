@@ -52,10 +52,14 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
             obs, w = b["obs"][idx], b["omega"][idx]
             if agent.rep is None:
                 dist = agent.dist_from_input(obs)
-            else:  # one encoder pass for o_t and o_{t-1}, shared by the policy and the ELBO
-                enc_mu, enc_logstd = agent.encode(torch.cat([obs, b["prev_obs"][idx]]), torch.cat([w, w]))
-                mu, mu_prev = enc_mu[:mb], enc_mu[mb:]
-                nxt = b["clock_next"][idx] if clock else agent.predict(mu, w)
+            else:
+                if clock:  # the clock's c_t is the prior mean: o_{t-1} is not needed
+                    mu, logstd = agent.encode(obs, w)
+                    mu_prev, nxt = None, b["clock_next"][idx]
+                else:  # one encoder pass for o_t and o_{t-1}, shared by the policy and the ELBO
+                    enc_mu, enc_logstd = agent.encode(torch.cat([obs, b["prev_obs"][idx]]), torch.cat([w, w]))
+                    mu, mu_prev, logstd = enc_mu[:mb], enc_mu[mb:], enc_logstd[:mb]
+                    nxt = agent.predict(mu, w)
                 dist = agent.dist_from_input(torch.cat([mu, nxt], -1))
             logp = dist.log_prob(b["actions"][idx]).sum(-1)
             ratio = (logp - b["logp"][idx]).exp()
@@ -66,7 +70,7 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
             ent = dist.entropy().sum(-1).mean()
             loss = pg + cfg.vf_coef * v_loss - cfg.ent_coef * ent
             if use_elbo:
-                ne, kl, rc = agent.neg_elbo_from(obs, mu, enc_logstd[:mb], mu_prev, b["has_prev"][idx], w,
+                ne, kl, rc = agent.neg_elbo_from(obs, mu, logstd, mu_prev, b["has_prev"][idx], w,
                                                  cfg.sigma_o, b["clock"][idx] if clock else None)
                 loss = loss + cfg.lam * ne.mean()
                 with torch.no_grad():

@@ -60,6 +60,15 @@ def intrinsic_weight(cfg: TrainConfig, progress: float) -> float:
     return float(np.clip((progress - cfg.warmup_start) / max(cfg.warmup_end - cfg.warmup_start, 1e-9), 0.0, 1.0))
 
 
+def make_optimizer(agent: torch.nn.Module, lr: float) -> torch.optim.Optimizer:
+    """Adam (eps 1e-5, as SB3), with the fused CPU kernel where this torch has it (one call for all the
+    parameters instead of a dozen foreach ops: measured ~15 % of a CVAE minibatch step)."""
+    try:
+        return torch.optim.Adam(agent.parameters(), lr=lr, eps=1e-5, fused=True)
+    except (RuntimeError, TypeError):  # pragma: no cover - older torch
+        return torch.optim.Adam(agent.parameters(), lr=lr, eps=1e-5, foreach=True)
+
+
 class Trainer:
     def __init__(self, cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True):
         self.cfg, self.out, self.show = cfg, out, progress
@@ -71,7 +80,7 @@ class Trainer:
         torch.set_num_threads(1)  # small networks: threads cost more than they give next to env workers
         torch.manual_seed(cfg.seed)
         self.agent = build_agent(cfg)
-        self.opt = torch.optim.Adam(self.agent.parameters(), lr=cfg.lr, eps=1e-5, foreach=True)
+        self.opt = make_optimizer(self.agent, cfg.lr)
         self.norm = Normalizer(self.obs_dim, cfg.num_envs, cfg.gamma)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         # the code that runs is the code at start: HEAD may move while a long run goes on
@@ -137,6 +146,9 @@ class Trainer:
         w_int = intrinsic_weight(cfg, self.timesteps / cfg.timesteps)
         intr_sum = 0.0
         nobs = self.nobs
+        # encoder mean of the current observation: computed once per step and reused as next step's mu_t
+        # (the intrinsic reward's mu_{t+1} is the same encoding wherever no episode ended)
+        mu = None
         for t in range(T):
             o = torch.as_tensor(nobs, dtype=torch.float32)
             w = torch.as_tensor(self.omega[:, None], dtype=torch.float32)
@@ -145,7 +157,9 @@ class Trainer:
                 clock_next = advance(self.clock, self.omega, self.dt, cfg.oscillator, cfg.r0)
                 buf["clock"][t], buf["clock_next"][t] = self.clock, clock_next
             cn = None if clock_next is None else torch.as_tensor(clock_next, dtype=torch.float32)
-            dist, mu = self.agent.dist(o, w, cn)
+            if self.agent.rep is not None and mu is None:
+                mu, _ = self.agent.encode(o, w)
+            dist = self.agent.dist_from_mu(o, mu, w, cn)
             a = dist.sample()
             logp = dist.log_prob(a).sum(-1)
             v = self.agent.value(o, w)
@@ -156,6 +170,7 @@ class Trainer:
             done = term | trunc
             nobs_next = self.norm.obs(raw_obs, update=True)
             reward = r_e.copy()
+            mu_next = None
             if self.agent.rep is not None and cfg.beta > 0:
                 # encoding of the state each action led to: the final observation where an episode ended
                 target = nobs_next.copy()
@@ -194,10 +209,20 @@ class Trainer:
             self.has_prev = np.where(done, 0.0, 1.0)
             if done.any():
                 self.omega[done] = sample_omegas(cfg, self.rng, int(done.sum()))
+            mu_new = None
+            if self.agent.rep is not None and done.any():  # new episodes: new observation and new omega
+                mu_new, _ = self.agent.encode(torch.as_tensor(nobs_next[done], dtype=torch.float32),
+                                              torch.as_tensor(self.omega[done][:, None], dtype=torch.float32))
             if use_clock:
                 self.clock = clock_next
                 if done.any():  # a new episode: its clock starts at its first encoding's phase
-                    self.clock[done] = self._clock_start(nobs_next[done], self.omega[done])
+                    self.clock[done] = project_to_cycle(mu_new.numpy().astype(float), cfg.r0)
+            if mu_next is None:
+                mu = None
+            else:
+                mu = mu_next.clone()
+                if mu_new is not None:
+                    mu[torch.as_tensor(done)] = mu_new
             nobs = nobs_next
         self.nobs = nobs
         o = torch.as_tensor(nobs, dtype=torch.float32)

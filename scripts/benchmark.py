@@ -61,13 +61,14 @@ def vec_rate(env_id: str, workers: int, steps: int, n: int = 8) -> float:
     return (steps // n) * n / dt
 
 
-def ours_ppo_rate(variant: str, timesteps: int, workers: int) -> dict:
+def ours_ppo_rate(variant: str, timesteps: int, workers: int, recipe: str = "thesis") -> dict:
     import tempfile
 
     from learned.config import table_defaults
     from learned.trainer import Trainer
 
-    cfg = table_defaults("AntBulletEnv-v0", variant, timesteps=timesteps, workers=workers, checkpoint_every=10**6)
+    cfg = table_defaults("AntBulletEnv-v0", variant, recipe=recipe, timesteps=timesteps, workers=workers,
+                         checkpoint_every=10**6)
     with tempfile.TemporaryDirectory() as d:
         tr = Trainer(cfg, d, progress=False)
         tr.train()
@@ -162,12 +163,14 @@ def main() -> None:
     add(f"Ant 8 envs over {a.workers} workers", vw)
     add(f"ratio {a.workers} workers / in-process", vw / v0, "x")
     sb3 = sb3_ppo_rate(ppo_steps, a.workers)
-    for variant in ("mlp", "cvae"):
-        r = ours_ppo_rate(variant, ppo_steps, a.workers)
-        add(f"PPO ours {variant} (training)", r["steps_per_s"])
-        add(f"PPO ours {variant} update time per sample", r["update_s_per_sample"] * 1e6, "us")
+    # the CVAE twice: Table 4.2's recipe as printed (encodes o_t and o_{t-1}) and the default clock recipe
+    for variant, recipe, name in (("mlp", "thesis", "mlp"), ("cvae", "thesis", "cvae"),
+                                  ("cvae", "clock", "cvae-clock")):
+        r = ours_ppo_rate(variant, ppo_steps, a.workers, recipe)
+        add(f"PPO ours {name} (training)", r["steps_per_s"])
+        add(f"PPO ours {name} update time per sample", r["update_s_per_sample"] * 1e6, "us")
         if sb3:
-            add(f"ratio ours {variant} / SB3", r["steps_per_s"] / sb3["steps_per_s"], "x")
+            add(f"ratio ours {name} / SB3", r["steps_per_s"] / sb3["steps_per_s"], "x")
     if sb3:
         add("PPO Stable-Baselines3 (training)", sb3["steps_per_s"])
         add("PPO Stable-Baselines3 update time per sample", sb3["update_s_per_sample"] * 1e6, "us")

@@ -134,3 +134,32 @@ def test_clock_recipe_trains_and_its_controller_keeps_a_clock(tmp_path):
     ctrl = LearnedController(str(tmp_path / "checkpoint.pt"))
     rec = evaluate(ctrl, [20.0], seeds=[0], steps=40)[0]
     assert np.isfinite(rec["total_return"]) and ctrl.clock is not None
+
+
+@pytest.mark.parametrize("recipe", ["thesis", "clock"])
+def test_collect_reuses_encodings_exactly_across_episode_ends(tmp_path, recipe):
+    """The rollout encodes each observation once and reuses it; every stored log-prob must equal the one
+    recomputed from scratch (encode o_t at its own omega), including the first step of each new episode,
+    where the observation and omega change (a short time limit forces several ends per rollout)."""
+    from cpgbench.vector import BatchVectorEnv
+    from learned.clock import project_to_cycle
+    from learned.trainer import Trainer
+
+    cfg = TrainConfig(variant="cvae", recipe=recipe, beta=1.0, timesteps=270, oscillator="angular",
+                      num_envs=3, n_steps=90, minibatches=2, epochs=1, workers=0)
+    tr = Trainer(cfg, str(tmp_path), progress=False)
+    tr.envs.close()
+    tr.envs = BatchVectorEnv(cfg.env_id, cfg.num_envs, workers=0, max_episode_steps=25)
+    tr._start_segment()
+    ro, _ = tr.collect()
+    tr.envs.close()
+    b = ro.flat()
+    with torch.no_grad():
+        cn = b["clock_next"] if recipe == "clock" else None
+        dist, mu = tr.agent.dist(b["obs"], b["omega"], cn)
+        logp = dist.log_prob(b["actions"]).sum(-1)
+    torch.testing.assert_close(logp, b["logp"], rtol=1e-5, atol=1e-5)
+    if recipe == "clock":  # every episode's clock starts on the cycle at its first encoding's phase
+        for t in (25, 50, 75):
+            np.testing.assert_allclose(ro.clock[t], project_to_cycle(mu.view(90, 3, -1)[t].numpy().astype(float),
+                                                                     cfg.r0), rtol=1e-5, atol=1e-5)
