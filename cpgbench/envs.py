@@ -150,7 +150,8 @@ class LocomotionEnv(gymnasium.Env):
             "torque": np.zeros(len(self._jidx)),
             "joint_vel": np.array([s[1] for s in js]),
             "joint_pos": np.array([s[0] for s in js]),
-            "x": float(r.body_real_xyz[0]),
+            "x": float(r.body_real_xyz[0]), "y": float(r.body_real_xyz[1]),
+            "yaw": float(r.robot_body.pose().rpy()[2]),
             "vx": 0.0,
         }
         return obs, dict(self._info0)
@@ -285,7 +286,7 @@ class LocomotionEnv(gymnasium.Env):
         info = {
             "alive": alive, "progress": progress, "electricity": electricity, "joints_at_limit": jl,
             "contacts": feet.copy(), "torque": torque, "joint_vel": vel, "joint_pos": pos,
-            "x": float(tpos[0]), "vx": float(speed[0]),
+            "x": float(tpos[0]), "y": float(tpos[1]), "yaw": float(yaw), "vx": float(speed[0]),
         }
         if not finite:
             info["nonfinite"] = True
@@ -309,6 +310,7 @@ class LocomotionEnv(gymnasium.Env):
             contacts=np.array(st.robot.feet_contact, dtype=np.float32),
             torque=self.max_torque * np.clip(a, -1.0, 1.0), joint_vel=np.array([s[1] for s in js]),
             joint_pos=np.array([s[0] for s in js]), x=float(st.robot.body_real_xyz[0]),
+            y=float(st.robot.body_real_xyz[1]), yaw=float(st.robot.robot_body.pose().rpy()[2]),
             vx=float(st.robot.robot_body.speed()[0]),
         )
         return state, reward, done, trunc, info

@@ -24,7 +24,7 @@ COLUMNS = (
     "controller", "env", "omega", "seed", "steps", "progress_return", "total_return", "mean_abs_torque",
     "mean_sq_torque", "mean_power", "cycle_omega", "observed_omega", "duty_factor", "distance_x", "fell",
     "episode_steps", "cost_of_transport", "alive_return", "electricity_return", "joints_at_limit_return",
-    "position_gain", "torque_scale", "touchdown_omega", "stepping_limbs",
+    "position_gain", "torque_scale", "touchdown_omega", "stepping_limbs", "distance_y", "path_length", "net_turn",
 )
 
 
@@ -52,6 +52,7 @@ def run_episode(task: EpisodeTask) -> dict:
         x0 = info["x"]
         limbs = list(spec.limb_index)
         contacts, torques, vels, xs = [], [], [], [x0]
+        ys, yaws = [info["y"]], [info["yaw"]]
         sums = dict.fromkeys(("alive", "progress", "electricity", "joints_at_limit"), 0.0)
         total, fell = 0.0, False
         for t in range(task.steps):
@@ -73,6 +74,8 @@ def run_episode(task: EpisodeTask) -> dict:
             torques.append(info["torque"])
             vels.append(info["joint_vel"])
             xs.append(info["x"])
+            ys.append(info["y"])
+            yaws.append(info["yaw"])
         n = len(contacts)
         dt = base.dt
         c = np.array(contacts).reshape(n, len(limbs))
@@ -91,6 +94,7 @@ def run_episode(task: EpisodeTask) -> dict:
             "stepping_limbs": int((metrics.limb_stride_frequencies(c, dt) > 0).sum()) if n > 1 else 0,
             "duty_factor": metrics.duty_factor(c) if n > 0 else float("nan"),
             "distance_x": float(distance), "fell": bool(fell), "episode_steps": n,
+            **metrics.path_summary(np.array(xs), np.array(ys), np.array(yaws)),
             "cost_of_transport": effort["cost_of_transport"], "alive_return": sums["alive"],
             "electricity_return": sums["electricity"], "joints_at_limit_return": sums["joints_at_limit"],
             "position_gain": kwargs.get("position_gain", float("nan")) if kwargs.get("control") == "position"

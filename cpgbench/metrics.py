@@ -206,3 +206,15 @@ def stride_frequency(contacts, dt: float, min_hold: int = DEFAULT_MIN_HOLD) -> f
     f = limb_stride_frequencies(contacts, dt, min_hold)
     f = f[f > 0]
     return float(np.median(f)) if len(f) else 0.0
+
+
+def path_summary(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> dict[str, float]:
+    """Where the body went, beside the progress reward (which counts only the approach to the target, far down
+    +x): ``distance_y`` (sideways drift), ``path_length`` (the length of the xy path walked) and ``net_turn``
+    (the net change of heading in rad, yaw increments wrapped to (-pi, pi] and summed, so a full circle is 2 pi).
+    A policy that walks but turns has a long path and a large net turn with little progress."""
+    x, y, yaw = (np.asarray(v, dtype=float) for v in (x, y, yaw))
+    dyaw = np.angle(np.exp(1j * np.diff(yaw))) if len(yaw) > 1 else np.zeros(0)
+    return {"distance_y": float(y[-1] - y[0]) if len(y) else 0.0,
+            "path_length": float(np.hypot(np.diff(x), np.diff(y)).sum()),
+            "net_turn": float(dyaw.sum())}

@@ -69,7 +69,11 @@ def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int =
                      "min_progress": float(min(r["progress_return"] for r in recs if r["omega"] == w)),
                      "falls": int(sum(r["fell"] for r in recs if r["omega"] == w)),
                      "observed_omega": mean["observed_omega"][w][0], "cycle_omega": mean["cycle_omega"][w][0],
-                     "mean_abs_torque": mean["mean_abs_torque"][w][0]} for w in grid}
+                     "mean_abs_torque": mean["mean_abs_torque"][w][0],
+                     # where it went: a long path with a large turn and little progress = walking, but turning
+                     "path_length": float(np.mean([r["path_length"] for r in recs if r["omega"] == w])),
+                     "abs_net_turn": float(np.mean([abs(r["net_turn"]) for r in recs if r["omega"] == w]))}
+                 for w in grid}
     trained = list(getattr(ctrl, "trained_omegas", ()))
     trk = tracking(recs, trained)
     rot = {}

@@ -21,7 +21,8 @@ def _fmt(x: float, spec: str = ".0f") -> str:
 
 def markdown(rows: list[dict], walk_omegas) -> str:
     head = (["run", "recipe", "form", "steps"] + [f"progress @{w:g}" for w in walk_omegas]
-            + ["falls", "slope", "monotonic", "err vs cycle (trained / untrained)", "encoded w / cycle (trained)",
+            + ["path m / abs net turn rad @" + ", ".join(f"{w:g}" for w in walk_omegas), "falls", "slope",
+               "monotonic", "err vs cycle (trained / untrained)", "encoded w / cycle (trained)",
                "walks", "modulates", "rotates"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -29,7 +30,9 @@ def markdown(rows: list[dict], walk_omegas) -> str:
         rot = "; ".join(f"{v['mean_angular_velocity']:.1f} / {v['cycle_omega']:.1f}" for v in r["rotation"].values())
         cells = ([r["label"], r["recipe"], r["oscillator"], f"{r['timesteps'] / 1e6:.2f}M"]
                  + [_fmt(po[w]["min_progress"]) for w in walk_omegas]
-                 + [str(sum(v["falls"] for v in po.values())), _fmt(trk["slope_vs_cycle"], ".2f"),
+                 + ["; ".join(f"{_fmt(po[w].get('path_length'))} / {_fmt(po[w].get('abs_net_turn'), '.1f')}"
+                              for w in walk_omegas),
+                    str(sum(v["falls"] for v in po.values())), _fmt(trk["slope_vs_cycle"], ".2f"),
                     "yes" if trk["monotonic"] else "no",
                     f"{_fmt(100 * trk.get('rel_err_cycle_trained', float('nan')), '.1f')} % / "
                     f"{_fmt(100 * trk.get('rel_err_cycle_untrained', float('nan')), '.1f')} %",

@@ -33,7 +33,7 @@ def test_fast_step_matches_stock_over_full_episodes(env_id):
             np.testing.assert_allclose(s1[0], s3[0], rtol=1e-6, atol=1e-6)
             assert s1[1] == pytest.approx(s3[1], abs=1e-5)
             assert s1[2:4] == s3[2:4]
-            for k in ("alive", "progress", "electricity", "joints_at_limit", "contacts", "torque"):
+            for k in ("alive", "progress", "electricity", "joints_at_limit", "contacts", "torque", "x", "y", "yaw"):
                 np.testing.assert_allclose(s1[4][k], s2[4][k], rtol=1e-6, atol=1e-6)
             terms = ("alive", "progress", "electricity", "joints_at_limit")
             assert sum(s1[4][k] for k in terms) == pytest.approx(s1[1])

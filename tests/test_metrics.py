@@ -85,3 +85,18 @@ def test_stride_frequency_counts_double_taps_once():
     dragging = np.column_stack([both, np.ones(1000)])  # a limb that never lifts does not step
     assert metrics.stride_frequency(dragging, DT) == pytest.approx(10.0, rel=0.02)
     assert metrics.stride_frequency(np.ones((300, 2)), DT) == 0.0
+
+
+def test_path_summary_on_a_circle_and_a_line():
+    from cpgbench.metrics import path_summary
+
+    # one and a half turns of a circle of radius 2, heading tangent to it: net turn 3 pi, path 6 pi,
+    # the yaw wrapping through +-pi twice on the way
+    th = np.linspace(0, 3 * np.pi, 3001)
+    yaw = np.angle(np.exp(1j * (th + np.pi / 2)))
+    s = path_summary(2 * np.cos(th), 2 * np.sin(th), yaw)
+    assert s["net_turn"] == pytest.approx(3 * np.pi, rel=1e-6)
+    assert s["path_length"] == pytest.approx(6 * np.pi, rel=1e-5)
+    assert s["distance_y"] == pytest.approx(0.0, abs=1e-9)
+    line = path_summary(np.arange(5.0), 0.5 * np.arange(5.0), np.full(5, 0.3))
+    assert line == pytest.approx({"distance_y": 2.0, "path_length": 4 * np.hypot(1, 0.5), "net_turn": 0.0})
