@@ -1,0 +1,93 @@
+#!/usr/bin/env python
+"""Where a PPO update's time goes: a short training run under cProfile, split into the phases that bound it
+(env stepping, the networks at collection time, the rest of collection; the update's forward + loss, backward,
+optimizer step, gradient clipping).  cProfile's own overhead inflates the Python-heavy parts a little.
+
+  python scripts/profile_training.py --variant cvae --recipe clock --timesteps 20480 --out DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _cli import run  # noqa: E402
+
+# phase -> (file suffix, function name[, caller's file suffix, caller's name]): the function's cumulative time,
+# counting only the calls made by that caller where one is given (the encoder runs in the update too)
+COLLECT = ("learned/trainer.py", "collect")
+PHASES = {
+    "collect": COLLECT,
+    "collect: env step": ("cpgbench/vector.py", "step", *COLLECT),
+    "collect: encoder": ("learned/model.py", "encode", *COLLECT),
+    "collect: policy": ("learned/model.py", "dist_from_mu", *COLLECT),
+    "collect: value": ("learned/model.py", "value", *COLLECT),
+    "update": ("learned/ppo.py", "ppo_update"),
+    "update: backward": ("torch/_tensor.py", "backward"),
+    "update: optimizer step": ("torch/optim/adam.py", "step"),
+    "update: gradient clipping": ("torch/nn/utils/clip_grad.py", "clip_grad_norm_"),
+}
+
+
+def cumulative(stats, suffix: str, name: str, caller_suffix: str | None = None,
+               caller_name: str | None = None) -> float:
+    total = 0.0
+    for (f, _, n), (_, _, _, ct, callers) in stats.stats.items():
+        if n != name or not f.endswith(suffix):
+            continue
+        if caller_suffix is None:
+            total += ct
+        else:
+            total += sum(v[3] for (cf, _, cn), v in callers.items()
+                         if cn == caller_name and cf.endswith(caller_suffix))
+    return total
+
+
+def main() -> None:
+    import cProfile
+    import pstats
+    import tempfile
+
+    from cpgbench.io import atomic_write_json
+    from learned.config import table_defaults
+    from learned.trainer import Trainer
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--env", default="AntBulletEnv-v0")
+    ap.add_argument("--variant", choices=("cvae", "vae", "mlp"), default="cvae")
+    ap.add_argument("--recipe", default="clock")
+    ap.add_argument("--timesteps", type=int, default=20480)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default=None, help="write the breakdown as JSON here")
+    a = ap.parse_args()
+    omegas = {} if a.variant == "mlp" else {"omegas": (10.0, 25.0)}
+    cfg = table_defaults(a.env, a.variant, recipe=a.recipe, timesteps=a.timesteps, workers=a.workers,
+                         checkpoint_every=10**6, **omegas)
+    with tempfile.TemporaryDirectory() as d:
+        tr = Trainer(cfg, d, progress=False)
+        prof = cProfile.Profile()
+        prof.enable()
+        tr.train()
+        prof.disable()
+    st = pstats.Stats(prof)
+    t = {k: cumulative(st, *v) for k, v in PHASES.items()}
+    t["collect: other (buffers, normalizer, clock, GAE)"] = t["collect"] - sum(
+        t[k] for k in ("collect: env step", "collect: encoder", "collect: policy", "collect: value"))
+    t["update: forward + loss"] = t["update"] - sum(
+        t[k] for k in ("update: backward", "update: optimizer step", "update: gradient clipping"))
+    total = t["collect"] + t["update"]
+    print(f"{a.variant} ({a.recipe}) on {a.env}, {cfg.timesteps} steps, {a.workers} workers: "
+          f"{total / cfg.timesteps * 1e6:.0f} us per env step under the profiler")
+    rows = []
+    for k in sorted(t, key=lambda k: (k.split(":")[0], ":" in k, -t[k])):
+        us = t[k] / cfg.timesteps * 1e6
+        rows.append({"phase": k, "seconds": t[k], "us_per_step": us, "share": t[k] / total})
+        print(f"  {k:<52} {us:8.0f} us/step {100 * t[k] / total:6.1f} %")
+    if a.out:
+        atomic_write_json(a.out, {"command": " ".join(sys.argv), "config": cfg.to_dict(), "phases": rows})
+
+
+if __name__ == "__main__":
+    run(main)
