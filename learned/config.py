@@ -69,6 +69,9 @@ class TrainConfig:
             raise CpgbenchError(f"unknown oscillator form {self.oscillator!r}; choose one of {', '.join(FORMS)}")
         if self.recipe not in RECIPES:
             raise CpgbenchError(f"unknown recipe {self.recipe!r}; choose one of {', '.join(RECIPES)}")
+        if self.variant == "mlp" and self.recipe != "thesis":
+            raise CpgbenchError(f"recipe {self.recipe!r} needs a representation model; the mlp variant has none "
+                                "(its recipe is 'thesis': plain PPO)")
         if self.omega_range is not None:
             lo, hi = (check_omega(w) for w in self.omega_range)
             if hi <= lo:
@@ -105,12 +108,15 @@ class TrainConfig:
 
 def table_defaults(env_id: str, variant: str, recipe: str = "thesis", **overrides) -> TrainConfig:
     """A config with Table 4.2's timesteps, beta and lambda for (env, variant) — MLP uses the CVAE budget —
-    then the recipe's own defaults (:data:`RECIPE_DEFAULTS`), then ``overrides``."""
+    then the recipe's own defaults (:data:`RECIPE_DEFAULTS`), then ``overrides``.  The recipes shape the
+    representation model's terms, so the MLP (plain PPO, none of them) always gets ``recipe="thesis"``."""
     robot_spec(env_id)
     if recipe not in RECIPES:
         raise CpgbenchError(f"unknown recipe {recipe!r}; choose one of {', '.join(RECIPES)}")
     if variant not in VARIANTS:
         raise CpgbenchError(f"unknown variant {variant!r}; choose one of {', '.join(VARIANTS)}")
     steps, beta, lam = TABLE_4_2[(env_id, "cvae" if variant == "mlp" else variant)]
+    if variant == "mlp":
+        recipe = "thesis"
     base = TrainConfig(env_id=env_id, variant=variant, timesteps=steps, beta=beta, lam=lam, recipe=recipe)
     return replace(base, **{**RECIPE_DEFAULTS[recipe], **overrides})

@@ -78,7 +78,7 @@ def main() -> None:
     t["update: forward + loss"] = t["update"] - sum(
         t[k] for k in ("update: backward", "update: optimizer step", "update: gradient clipping"))
     total = t["collect"] + t["update"]
-    print(f"{a.variant} ({a.recipe}) on {a.env}, {cfg.timesteps} steps, {a.workers} workers: "
+    print(f"{a.variant} ({cfg.recipe} recipe) on {a.env}, {cfg.timesteps} steps, {a.workers} workers: "
           f"{total / cfg.timesteps * 1e6:.0f} us per env step under the profiler")
     rows = []
     for k in sorted(t, key=lambda k: (k.split(":")[0], ":" in k, -t[k])):

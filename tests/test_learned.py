@@ -69,6 +69,10 @@ def test_recipe_defaults_keep_table_4_2_for_the_thesis_recipe():
     assert (v.timesteps, v.beta, v.lam) == (3_500_000, 2.0, 0.007)
     with pytest.raises(CpgbenchError, match="recipe"):
         table_defaults("AntBulletEnv-v0", "cvae", "magic")
+    # the scripts' default recipe (clock) given to the MLP: plain PPO, which has no clock to run
+    assert table_defaults("AntBulletEnv-v0", "mlp", "clock").recipe == "thesis"
+    with pytest.raises(CpgbenchError, match="mlp variant has none"):
+        TrainConfig(variant="mlp", recipe="clock")
 
 
 def test_intrinsic_weight_ramp_and_its_ablation():

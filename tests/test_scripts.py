@@ -96,3 +96,13 @@ def test_bad_input_gets_one_line_errors(args, message):
     assert p.returncode == 2, p.stderr
     assert message in p.stderr and "Traceback" not in p.stderr
     assert len([ln for ln in p.stderr.splitlines() if ln.startswith("error:")]) == 1
+
+
+def test_train_learned_mlp_with_the_default_recipe(tmp_path):
+    """The scripts' default recipe is the clock; the MLP has no representation model and trains as plain PPO."""
+    import torch
+
+    script("train_learned.py", "--variant", "mlp", "--timesteps", 128, "--num-envs", 2, "--n-steps", 64,
+           "--workers", 0, "--out", tmp_path)
+    cfg = torch.load(tmp_path / "checkpoint.pt", weights_only=True)["config"]
+    assert (cfg["variant"], cfg["recipe"]) == ("mlp", "thesis")
