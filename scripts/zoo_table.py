@@ -67,7 +67,7 @@ def row(name: str) -> list[str] | None:
     tau = sum(r["mean_abs_torque"] for r in recs) / len(recs)
     slope = trk.get("slope_vs_cycle")
     return [f"[{name}]({name}/)", kind, env.replace("BulletEnv-v0", ""), p_omega, form, budget, train_ret,
-            f"{min(prog):.0f} / {sum(prog) / len(prog):.0f}", f"{falls} of {len(recs)}",
+            f"{round(min(prog))} / {round(sum(prog) / len(prog))}", f"{falls} of {len(recs)}",
             ("—" if slope is None or slope != slope else f"{slope:.3f}") + slope_note,
             f"{_pct(trk.get('rel_err_cycle_trained'))} / {_pct(trk.get('rel_err_cycle_untrained'))}",
             f"{_pct(trk.get('rel_err_omega_trained'))} / {_pct(trk.get('rel_err_omega_untrained'))}",
