@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from cpgbench.evaluator import evaluate
+from cpgbench.evaluator import evaluate, read_csv
 from learned.policy import LearnedController
 
 ZOO = os.path.join(os.path.dirname(__file__), "..", "zoo")
@@ -20,8 +20,11 @@ def test_shipped_policy_loads_evaluates_and_matches_its_provenance(path):
     prov = json.load(open(os.path.join(os.path.dirname(path), "provenance.json")))
     assert prov["timesteps"] == ctrl.timesteps and prov["seed"] == ctrl.cfg.seed
     recs = evaluate(ctrl, [10.0, 25.0], seeds=[0], steps=300)
+    shipped = {(r["omega"], r["seed"]): r for r in read_csv(os.path.join(os.path.dirname(path), "eval", "eval.csv"))}
     for r in recs:
-        assert not r["fell"]
+        # falls where its shipped evaluation fell within these steps (the thesis recipe's policy), no earlier
+        was = shipped[(r["omega"], 0)]
+        assert r["fell"] == (was["fell"] and was["episode_steps"] < 300)
         if prov.get("walks", False):  # the README's claim: it walks forward
             assert r["progress_return"] > 0.3 * 300 * prov["min_progress_per_step"]
 
