@@ -20,7 +20,7 @@ ZOO = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo")
 BEGIN, END = "<!-- zoo-table -->", "<!-- /zoo-table -->"
 HEAD = ["name", "controller", "env", "p(omega)", "form", "budget", "training return", "eval progress min / mean",
         "falls", "slope vs cycle", "err vs cycle: trained / untrained", "err vs omega: trained / untrained",
-        "mean abs torque"]
+        "mean abs torque", "encoded pairs' angular velocity / cycle @10; @25"]
 
 
 def _pct(x) -> str:
@@ -32,6 +32,20 @@ def _p_omega(cfg: dict) -> str:
         lo, hi = cfg["omega_range"]
         return f"U({lo:g}, {hi:g})"
     return "{" + ", ".join(f"{w:g}" for w in cfg.get("omegas", ())) + "}" if cfg.get("omegas") else "—"
+
+
+def _rotation(d: str) -> str:
+    """Mean and range over pairs of the encoded states' angular velocity vs the cycle's, from encoded/."""
+    cells = []
+    for w in (10, 25):
+        f = os.path.join(d, "encoded", f"encoded_states_omega{w}.json")
+        if not os.path.exists(f):
+            return "—"
+        e = json.load(open(f))
+        av = e["angular_velocity"]
+        short = " (fell)" if e["steps"] < 100 else ""
+        cells.append(f"{sum(av) / len(av):.1f} ({min(av):.1f}-{max(av):.1f}) / {e['cycle_omega']:.1f}{short}")
+    return "; ".join(cells)
 
 
 def row(name: str) -> list[str] | None:
@@ -71,7 +85,7 @@ def row(name: str) -> list[str] | None:
             ("—" if slope is None or slope != slope else f"{slope:.3f}") + slope_note,
             f"{_pct(trk.get('rel_err_cycle_trained'))} / {_pct(trk.get('rel_err_cycle_untrained'))}",
             f"{_pct(trk.get('rel_err_omega_trained'))} / {_pct(trk.get('rel_err_omega_untrained'))}",
-            f"{tau:.0f} N·m"]
+            f"{tau:.0f} N·m", _rotation(d)]
 
 
 def table() -> str:
