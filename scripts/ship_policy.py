@@ -49,7 +49,11 @@ def main() -> None:
         if os.path.exists(summ):
             trk = json.load(open(summ))["tracking"]
             prov["tracking"] = trk
-            prov["modulates"] = bool(trk.get("monotonic")) and (trk.get("slope_vs_cycle") or 0) >= 0.5
+            # modulating means following omega over a trained range: a single-omega run makes no such claim
+            cfg = ck["config"]
+            several = bool(cfg.get("omega_range")) or len(cfg.get("omegas") or ()) > 1
+            prov["modulates"] = (several and bool(trk.get("monotonic"))
+                                 and (trk.get("slope_vs_cycle") or 0) >= 0.5)
     atomic_write_json(os.path.join(dst, "provenance.json"), prov)
     print(json.dumps(prov, indent=2))
 
