@@ -27,6 +27,12 @@ def _pct(x) -> str:
     return "—" if x is None else f"{100 * x:.1f} %"
 
 
+def _errs(trk: dict, vs: str, continuous: bool) -> str:
+    if continuous:
+        return f"{_pct(trk.get(f'rel_err_{vs}_untrained'))} (all in the range)"
+    return f"{_pct(trk.get(f'rel_err_{vs}_trained'))} / {_pct(trk.get(f'rel_err_{vs}_untrained'))}"
+
+
 def _p_omega(cfg: dict) -> str:
     if cfg.get("omega_range"):
         lo, hi = cfg["omega_range"]
@@ -76,6 +82,8 @@ def row(name: str) -> list[str] | None:
         r = prov.get("final_training_return_last100")
         train_ret = "—" if r is None else f"{r:.0f}"
         slope_note = "" if cfg["variant"] != "mlp" else " (no oscillator)"
+    # a continuous p(omega) has no trained values: the whole grid lies inside its training range
+    continuous = not os.path.exists(os.path.join(d, "cpg.json")) and bool(cfg.get("omega_range"))
     prog = [m for m, _ in by_omega(recs, "progress_return").values()]
     falls = sum(bool(r["fell"]) for r in recs)
     tau = sum(r["mean_abs_torque"] for r in recs) / len(recs)
@@ -83,8 +91,7 @@ def row(name: str) -> list[str] | None:
     return [f"[{name}]({name}/)", kind, env.replace("BulletEnv-v0", ""), p_omega, form, budget, train_ret,
             f"{round(min(prog))} / {round(sum(prog) / len(prog))}", f"{falls} of {len(recs)}",
             ("—" if slope is None or slope != slope else f"{slope:.3f}") + slope_note,
-            f"{_pct(trk.get('rel_err_cycle_trained'))} / {_pct(trk.get('rel_err_cycle_untrained'))}",
-            f"{_pct(trk.get('rel_err_omega_trained'))} / {_pct(trk.get('rel_err_omega_untrained'))}",
+            _errs(trk, "cycle", continuous), _errs(trk, "omega", continuous),
             f"{tau:.0f} N·m", _rotation(d)]
 
 
