@@ -22,7 +22,7 @@ def test_shipped_policy_loads_evaluates_and_matches_its_provenance(path):
     recs = evaluate(ctrl, [10.0, 25.0], seeds=[0], steps=300)
     shipped = {(r["omega"], r["seed"]): r for r in read_csv(os.path.join(os.path.dirname(path), "eval", "eval.csv"))}
     for r in recs:
-        # falls where its shipped evaluation fell within these steps (the thesis recipe's policy), no earlier
+        # falls within these steps exactly where its shipped evaluation did (the thesis recipe's policy falls)
         was = shipped[(r["omega"], 0)]
         assert r["fell"] == (was["fell"] and was["episode_steps"] < 300)
         if prov.get("walks", False):  # the README's claim: it walks forward
