@@ -64,14 +64,15 @@ def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int =
     """Evaluate ``ctrl`` over ``omegas`` x ``seeds`` and score it; returns records, per-omega means and verdicts."""
     grid = sorted(set(float(w) for w in omegas) | set(criteria.walk_omegas))
     recs = evaluate(ctrl, grid, range(seeds), steps, executor=executor, progress=progress)
-    mean = {k: by_omega(recs, k) for k in ("progress_return", "observed_omega", "cycle_omega", "mean_abs_torque")}
+    mean = {k: by_omega(recs, k) for k in ("progress_return", "observed_omega", "cycle_omega", "mean_abs_torque",
+                                           "path_length")}
     per_omega = {w: {"progress": mean["progress_return"][w][0],
                      "min_progress": float(min(r["progress_return"] for r in recs if r["omega"] == w)),
                      "falls": int(sum(r["fell"] for r in recs if r["omega"] == w)),
                      "observed_omega": mean["observed_omega"][w][0], "cycle_omega": mean["cycle_omega"][w][0],
                      "mean_abs_torque": mean["mean_abs_torque"][w][0],
                      # where it went: a long path with a large turn and little progress = walking, but turning
-                     "path_length": float(np.mean([r["path_length"] for r in recs if r["omega"] == w])),
+                     "path_length": mean["path_length"][w][0],
                      "abs_net_turn": float(np.mean([abs(r["net_turn"]) for r in recs if r["omega"] == w]))}
                  for w in grid}
     trained = list(getattr(ctrl, "trained_omegas", ()))

@@ -89,14 +89,20 @@ class Agent(nn.Module):
         """s_hat_{t+1}: one Euler step of Eq. 2.1 from s_t (alpha = omega / 25)."""
         return euler_step(s, omega, self.dt, r0=self.r0, form=self.form)
 
+    def input_from_mu(self, obs: torch.Tensor, mu: torch.Tensor | None, omega: torch.Tensor,
+                      clock_next: torch.Tensor | None = None) -> torch.Tensor:
+        """The policy's input from an encoder mean: (s_t, s_hat_{t+1}), ``clock_next`` (the clock recipe)
+        replacing the field's prediction; the observation itself for the MLP (``mu`` is ``None``)."""
+        if self.rep is None:
+            return obs
+        nxt = self.predict(mu, omega) if clock_next is None else clock_next
+        return torch.cat([mu, nxt], -1)
+
     def policy_input(self, obs: torch.Tensor, omega: torch.Tensor,
                      clock_next: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """(s_t, s_hat_{t+1}) for the policy; ``clock_next`` (the clock recipe) replaces the field's prediction."""
-        if self.rep is None:
-            return obs, None
-        mu, _ = self.encode(obs, omega)
-        nxt = self.predict(mu, omega) if clock_next is None else clock_next
-        return torch.cat([mu, nxt], -1), mu
+        """(s_t, s_hat_{t+1}) for the policy, encoding ``obs``; and s_t (``None`` for the MLP)."""
+        mu = None if self.rep is None else self.encode(obs, omega)[0]
+        return self.input_from_mu(obs, mu, omega, clock_next), mu
 
     def dist(self, obs: torch.Tensor, omega: torch.Tensor,
              clock_next: torch.Tensor | None = None) -> tuple[Normal, torch.Tensor | None]:
@@ -106,10 +112,7 @@ class Agent(nn.Module):
     def dist_from_mu(self, obs: torch.Tensor, mu: torch.Tensor | None, omega: torch.Tensor,
                      clock_next: torch.Tensor | None = None) -> Normal:
         """:meth:`dist` from an already computed encoder mean ``mu`` (``None`` for the MLP)."""
-        if self.rep is None:
-            return self.dist_from_input(obs)
-        nxt = self.predict(mu, omega) if clock_next is None else clock_next
-        return self.dist_from_input(torch.cat([mu, nxt], -1))
+        return self.dist_from_input(self.input_from_mu(obs, mu, omega, clock_next))
 
     def dist_from_input(self, x: torch.Tensor) -> Normal:
         return Normal(self.policy(x), self.log_std.exp().expand(x.shape[0], -1))

@@ -50,17 +50,14 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
         for i in range(cfg.minibatches):
             idx = perm[i * mb : (i + 1) * mb]
             obs, w = b["obs"][idx], b["omega"][idx]
-            if agent.rep is None:
-                dist = agent.dist_from_input(obs)
-            else:
-                if clock:  # the clock's c_t is the prior mean: o_{t-1} is not needed
-                    mu, logstd = agent.encode(obs, w)
-                    mu_prev, nxt = None, b["clock_next"][idx]
-                else:  # one encoder pass for o_t and o_{t-1}, shared by the policy and the ELBO
-                    enc_mu, enc_logstd = agent.encode(torch.cat([obs, b["prev_obs"][idx]]), torch.cat([w, w]))
-                    mu, mu_prev, logstd = enc_mu[:mb], enc_mu[mb:], enc_logstd[:mb]
-                    nxt = agent.predict(mu, w)
-                dist = agent.dist_from_input(torch.cat([mu, nxt], -1))
+            mu = None
+            if agent.rep is not None and clock:  # the clock's c_t is the prior mean: o_{t-1} is not needed
+                mu, logstd = agent.encode(obs, w)
+                mu_prev = None
+            elif agent.rep is not None:  # one encoder pass for o_t and o_{t-1}, shared by the policy and the ELBO
+                enc_mu, enc_logstd = agent.encode(torch.cat([obs, b["prev_obs"][idx]]), torch.cat([w, w]))
+                mu, mu_prev, logstd = enc_mu[:mb], enc_mu[mb:], enc_logstd[:mb]
+            dist = agent.dist_from_mu(obs, mu, w, b["clock_next"][idx] if clock else None)
             logp = dist.log_prob(b["actions"][idx]).sum(-1)
             ratio = (logp - b["logp"][idx]).exp()
             adv = b["advantages"][idx]

@@ -72,6 +72,7 @@ def row(name: str) -> list[str] | None:
         budget = f"{cpg['provenance']['generations']} gen x {opt['popsize']}"
         train_ret = f"fitness {cpg['best_fitness']:.0f}"
         slope_note = ""
+        continuous = False
     else:
         cfg = json.load(open(os.path.join(d, "config.json")))
         prov = json.load(open(os.path.join(d, "provenance.json")))
@@ -82,8 +83,8 @@ def row(name: str) -> list[str] | None:
         r = prov.get("final_training_return_last100")
         train_ret = "—" if r is None else f"{r:.0f}"
         slope_note = "" if cfg["variant"] != "mlp" else " (no oscillator)"
-    # a continuous p(omega) has no trained values: the whole grid lies inside its training range
-    continuous = not os.path.exists(os.path.join(d, "cpg.json")) and bool(cfg.get("omega_range"))
+        # a continuous p(omega) has no trained values: the whole grid lies inside its training range
+        continuous = bool(cfg.get("omega_range"))
     prog = [m for m, _ in by_omega(recs, "progress_return").values()]
     falls = sum(bool(r["fell"]) for r in recs)
     tau = sum(r["mean_abs_torque"] for r in recs) / len(recs)
