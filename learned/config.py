@@ -10,6 +10,10 @@ from cpgbench.oscillator import FORMS, R0
 
 VARIANTS = ("cvae", "vae", "mlp")
 RECIPES = ("thesis", "warmup-floor", "clock")
+# what the policy is given (the clock recipe): "state" = (s_t, c_{t+1}), Eq. 3.4's pair with the clock's next
+# state as s_hat_{t+1}; "phase" = (s_t - c_t, c_{t+1}): the encoded state's deviation from the clock and the
+# clock's next state, from which the clock's speed cannot be read (issue 6: one phase-to-action map for all omegas)
+POLICY_INPUTS = ("state", "phase")
 DEFAULT_RECIPE = "clock"  # the scripts' default: the recipe that walks and modulates (README, issue 6)
 # What a non-thesis recipe changes besides its own mechanism: omega read as the cycle's angular frequency
 # (the thesis reads Eq. 2.1 so) and beta applied to the normalized intrinsic term.  `thesis` is Table 4.2.
@@ -60,6 +64,7 @@ class TrainConfig:
     warmup_start: float = 0.2
     warmup_end: float = 0.6  # warmup_end <= warmup_start: no ramp (full weight from the first update)
     intrinsic_norm: bool = True  # False: the raw -beta * d2 of Eq. 3.5 (ablation of the normalization)
+    policy_input: str = "state"  # POLICY_INPUTS; "phase" only with the clock recipe
 
     def __post_init__(self):
         robot_spec(self.env_id)
@@ -72,6 +77,10 @@ class TrainConfig:
         if self.variant == "mlp" and self.recipe != "thesis":
             raise CpgbenchError(f"recipe {self.recipe!r} needs a representation model; the mlp variant has none "
                                 "(its recipe is 'thesis': plain PPO)")
+        if self.policy_input not in POLICY_INPUTS:
+            raise CpgbenchError(f"unknown policy input {self.policy_input!r}; choose one of {', '.join(POLICY_INPUTS)}")
+        if self.policy_input == "phase" and (self.recipe != "clock" or self.variant == "mlp"):
+            raise CpgbenchError("policy input 'phase' needs the clock recipe and a representation model")
         if self.omega_range is not None:
             lo, hi = (check_omega(w) for w in self.omega_range)
             if hi <= lo:

@@ -9,7 +9,8 @@
   control dt (:func:`cpgbench.oscillator.euler_step`, the project's own oscillator).
 - Policy pi(a_t | s_t, s_hat_{t+1}) (Eq. 3.4): two tanh layers of 256, Gaussian with a state-independent
   log std (as in Stable-Baselines3; the thesis does not say).  The policy is fed the encoder *mean* mu_t as s_t
-  (deterministic control path, identical in training and evaluation).
+  (deterministic control path, identical in training and evaluation).  ``policy_input="phase"`` (clock recipe
+  only) feeds (mu_t - c_t, c_{t+1}) instead: the same information less the clock's speed.
 - Value: two tanh layers of 64 on the normalized observation and the scaled omega (the value does not share
   the encoder; the thesis does not say).
 - MLP variant: a standard PPO actor-critic on the observation alone.
@@ -68,8 +69,10 @@ class Agent(nn.Module):
     """Representation model (optional) + policy + value, for one variant."""
 
     def __init__(self, obs_dim: int, act_dim: int, variant: str, dt: float, form: str, r0: float,
-                 omega_center: float, omega_half: float, hidden: int = 256, value_hidden: int = 64):
+                 omega_center: float, omega_half: float, hidden: int = 256, value_hidden: int = 64,
+                 policy_input: str = "state"):
         super().__init__()
+        self.policy_input = policy_input
         self.variant, self.dt, self.form, self.r0 = variant, dt, form, r0
         self.omega_center, self.omega_half = omega_center, omega_half
         self.rep = RepresentationModel(obs_dim, variant == "cvae", hidden) if variant != "mlp" else None
@@ -90,29 +93,34 @@ class Agent(nn.Module):
         return euler_step(s, omega, self.dt, r0=self.r0, form=self.form)
 
     def input_from_mu(self, obs: torch.Tensor, mu: torch.Tensor | None, omega: torch.Tensor,
-                      clock_next: torch.Tensor | None = None) -> torch.Tensor:
+                      clock_next: torch.Tensor | None = None, clock: torch.Tensor | None = None) -> torch.Tensor:
         """The policy's input from an encoder mean: (s_t, s_hat_{t+1}), ``clock_next`` (the clock recipe)
-        replacing the field's prediction; the observation itself for the MLP (``mu`` is ``None``)."""
+        replacing the field's prediction; with ``policy_input="phase"``, (s_t - c_t, c_{t+1}) (``clock`` is
+        c_t); the observation itself for the MLP (``mu`` is ``None``)."""
         if self.rep is None:
             return obs
         nxt = self.predict(mu, omega) if clock_next is None else clock_next
+        if self.policy_input == "phase":
+            if clock is None or clock_next is None:
+                raise ValueError("policy input 'phase' needs the clock state c_t and c_{t+1}")
+            return torch.cat([mu - clock, nxt], -1)
         return torch.cat([mu, nxt], -1)
 
-    def policy_input(self, obs: torch.Tensor, omega: torch.Tensor,
-                     clock_next: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def make_policy_input(self, obs: torch.Tensor, omega: torch.Tensor, clock_next: torch.Tensor | None = None,
+                  clock: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
         """(s_t, s_hat_{t+1}) for the policy, encoding ``obs``; and s_t (``None`` for the MLP)."""
         mu = None if self.rep is None else self.encode(obs, omega)[0]
-        return self.input_from_mu(obs, mu, omega, clock_next), mu
+        return self.input_from_mu(obs, mu, omega, clock_next, clock), mu
 
-    def dist(self, obs: torch.Tensor, omega: torch.Tensor,
-             clock_next: torch.Tensor | None = None) -> tuple[Normal, torch.Tensor | None]:
-        x, mu = self.policy_input(obs, omega, clock_next)
+    def dist(self, obs: torch.Tensor, omega: torch.Tensor, clock_next: torch.Tensor | None = None,
+             clock: torch.Tensor | None = None) -> tuple[Normal, torch.Tensor | None]:
+        x, mu = self.make_policy_input(obs, omega, clock_next, clock)
         return self.dist_from_input(x), mu
 
     def dist_from_mu(self, obs: torch.Tensor, mu: torch.Tensor | None, omega: torch.Tensor,
-                     clock_next: torch.Tensor | None = None) -> Normal:
+                     clock_next: torch.Tensor | None = None, clock: torch.Tensor | None = None) -> Normal:
         """:meth:`dist` from an already computed encoder mean ``mu`` (``None`` for the MLP)."""
-        return self.dist_from_input(self.input_from_mu(obs, mu, omega, clock_next))
+        return self.dist_from_input(self.input_from_mu(obs, mu, omega, clock_next, clock))
 
     def dist_from_input(self, x: torch.Tensor) -> Normal:
         return Normal(self.policy(x), self.log_std.exp().expand(x.shape[0], -1))

@@ -48,14 +48,15 @@ class LearnedController:
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = torch.as_tensor(self.norm.obs(obs[None]), dtype=torch.float32)
         w = torch.tensor([[self.omega]], dtype=torch.float32)
-        cn = None
+        cn = c = None
         if self.cfg.recipe == "clock" and self.agent.rep is not None:
             if self.clock is None:
                 mu0, _ = self.agent.encode(o, w)
                 self.clock = project_to_cycle(mu0.numpy().astype(float), self.cfg.r0)
+            c = torch.as_tensor(self.clock, dtype=torch.float32)
             self.clock = advance(self.clock, np.array([self.omega]), DT, self.cfg.oscillator, self.cfg.r0)
             cn = torch.as_tensor(self.clock, dtype=torch.float32)
-        x, mu = self.agent.policy_input(o, w, cn)
+        x, mu = self.agent.make_policy_input(o, w, cn, c)
         self.last_state = None if mu is None else mu[0].numpy()
         return np.clip(self.agent.policy(x)[0].numpy(), -1.0, 1.0)  # as in training: the env's action box
 

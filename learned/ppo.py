@@ -57,7 +57,8 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
             elif agent.rep is not None:  # one encoder pass for o_t and o_{t-1}, shared by the policy and the ELBO
                 enc_mu, enc_logstd = agent.encode(torch.cat([obs, b["prev_obs"][idx]]), torch.cat([w, w]))
                 mu, mu_prev, logstd = enc_mu[:mb], enc_mu[mb:], enc_logstd[:mb]
-            dist = agent.dist_from_mu(obs, mu, w, b["clock_next"][idx] if clock else None)
+            dist = agent.dist_from_mu(obs, mu, w, b["clock_next"][idx] if clock else None,
+                                      b["clock"][idx] if clock else None)
             logp = dist.log_prob(b["actions"][idx]).sum(-1)
             ratio = (logp - b["logp"][idx]).exp()
             adv = b["advantages"][idx]

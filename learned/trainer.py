@@ -157,9 +157,10 @@ class Trainer:
                 clock_next = advance(self.clock, self.omega, self.dt, cfg.oscillator, cfg.r0)
                 buf["clock"][t], buf["clock_next"][t] = self.clock, clock_next
             cn = None if clock_next is None else torch.as_tensor(clock_next, dtype=torch.float32)
+            c = None if clock_next is None else torch.as_tensor(self.clock, dtype=torch.float32)
             if self.agent.rep is not None and mu is None:
                 mu, _ = self.agent.encode(o, w)
-            dist = self.agent.dist_from_mu(o, mu, w, cn)
+            dist = self.agent.dist_from_mu(o, mu, w, cn, c)
             a = dist.sample()
             logp = dist.log_prob(a).sum(-1)
             v = self.agent.value(o, w)

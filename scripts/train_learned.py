@@ -13,7 +13,7 @@ from _cli import run  # noqa: E402
 
 def main() -> None:
     from cpgbench.envs import SUPPORTED_ENVS
-    from learned.config import DEFAULT_RECIPE, RECIPES, VARIANTS, TrainConfig, table_defaults
+    from learned.config import DEFAULT_RECIPE, POLICY_INPUTS, RECIPES, VARIANTS, TrainConfig, table_defaults
     from learned.trainer import train
 
     d = TrainConfig()
@@ -39,6 +39,8 @@ def main() -> None:
                          "(END <= START: no ramp)")
     ap.add_argument("--no-intrinsic-norm", action="store_true",
                     help="non-thesis recipes: use the raw -beta * d2 of Eq. 3.5 (ablation)")
+    ap.add_argument("--policy-input", choices=POLICY_INPUTS, default=d.policy_input,
+                    help="clock recipe: state = (s_t, c_{t+1}); phase = (s_t - c_t, c_{t+1}), the clock's speed hidden")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
@@ -54,7 +56,8 @@ def main() -> None:
     a = ap.parse_args()
     over = {"sigma_o": a.sigma_o, "lr": a.lr, "n_steps": a.n_steps,
             "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed,
-            "warmup_start": a.warmup[0], "warmup_end": a.warmup[1], "intrinsic_norm": not a.no_intrinsic_norm}
+            "warmup_start": a.warmup[0], "warmup_end": a.warmup[1], "intrinsic_norm": not a.no_intrinsic_norm,
+            "policy_input": a.policy_input}
     if a.omega_range is not None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:

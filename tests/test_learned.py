@@ -126,21 +126,34 @@ def test_multiseed_training_summarizes_across_seeds(tmp_path):
 
 
 @pytest.mark.slow
-def test_clock_recipe_trains_and_its_controller_keeps_a_clock(tmp_path):
+@pytest.mark.parametrize("policy_input", ["state", "phase"])
+def test_clock_recipe_trains_and_its_controller_keeps_a_clock(tmp_path, policy_input):
     from learned.clock import advance, project_to_cycle
 
     c = project_to_cycle(np.array([[3.0, 4.0, 0.0, 0.0]]), 2.4)
     np.testing.assert_allclose(c, [[1.44, 1.92, 2.4, 0.0]])
     c2 = advance(c, np.array([25.0]), 0.0165, "angular", 2.4)
     assert np.hypot(c2[0, 0], c2[0, 1]) == pytest.approx(2.4, rel=0.01)
-    cfg = TrainConfig(variant="cvae", recipe="clock", beta=1.0, timesteps=256, **TINY)
+    cfg = TrainConfig(variant="cvae", recipe="clock", beta=1.0, timesteps=256, policy_input=policy_input, **TINY)
     train(cfg, str(tmp_path), progress=False)
     ctrl = LearnedController(str(tmp_path / "checkpoint.pt"))
     rec = evaluate(ctrl, [20.0], seeds=[0], steps=40)[0]
     assert np.isfinite(rec["total_return"]) and ctrl.clock is not None
+    # the controller's first action, by hand: c_0 = the first encoding on the cycle, c_1 one clock step on
+    obs = np.linspace(-1.0, 1.0, 28)
+    ctrl.reset(20.0, 0)
+    act = ctrl.act(obs)
+    with torch.no_grad():
+        o = torch.as_tensor(ctrl.norm.obs(obs[None]), dtype=torch.float32)
+        mu, _ = ctrl.agent.encode(o, torch.tensor([[20.0]]))
+        c0 = project_to_cycle(mu.numpy().astype(float), 2.4)
+        c1 = torch.as_tensor(advance(c0, np.array([20.0]), 0.0165, cfg.oscillator, 2.4), dtype=torch.float32)
+        first = mu - torch.as_tensor(c0, dtype=torch.float32) if policy_input == "phase" else mu
+        want = ctrl.agent.policy(torch.cat([first, c1], -1))[0].numpy()
+    np.testing.assert_allclose(act, np.clip(want, -1, 1), rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("recipe", ["thesis", "clock"])
+@pytest.mark.parametrize("recipe", ["thesis", "clock", "clock-phase"])
 def test_collect_reuses_encodings_exactly_across_episode_ends(tmp_path, recipe):
     """The rollout encodes each observation once and reuses it; every stored log-prob must equal the one
     recomputed from scratch (encode o_t at its own omega), including the first step of each new episode,
@@ -149,8 +162,9 @@ def test_collect_reuses_encodings_exactly_across_episode_ends(tmp_path, recipe):
     from learned.clock import project_to_cycle
     from learned.trainer import Trainer
 
+    recipe, _, inp = recipe.partition("-")
     cfg = TrainConfig(variant="cvae", recipe=recipe, beta=1.0, timesteps=270, oscillator="angular",
-                      num_envs=3, n_steps=90, minibatches=2, epochs=1, workers=0)
+                      num_envs=3, n_steps=90, minibatches=2, epochs=1, workers=0, policy_input=inp or "state")
     tr = Trainer(cfg, str(tmp_path), progress=False)
     tr.envs.close()
     tr.envs = BatchVectorEnv(cfg.env_id, cfg.num_envs, workers=0, max_episode_steps=25)
@@ -159,11 +173,32 @@ def test_collect_reuses_encodings_exactly_across_episode_ends(tmp_path, recipe):
     tr.envs.close()
     b = ro.flat()
     with torch.no_grad():
-        cn = b["clock_next"] if recipe == "clock" else None
-        dist, mu = tr.agent.dist(b["obs"], b["omega"], cn)
+        cn, c = (b["clock_next"], b["clock"]) if recipe == "clock" else (None, None)
+        dist, mu = tr.agent.dist(b["obs"], b["omega"], cn, c)
         logp = dist.log_prob(b["actions"]).sum(-1)
     torch.testing.assert_close(logp, b["logp"], rtol=1e-5, atol=1e-5)
     if recipe == "clock":  # every episode's clock starts on the cycle at its first encoding's phase
         for t in (25, 50, 75):
             np.testing.assert_allclose(ro.clock[t], project_to_cycle(mu.view(90, 3, -1)[t].numpy().astype(float),
                                                                      cfg.r0), rtol=1e-5, atol=1e-5)
+
+
+def test_phase_policy_input_hides_the_clock_speed():
+    """policy_input="phase" feeds (s_t - c_t, c_{t+1}): for the same encoded deviation and the same next clock
+    phase, two omegas give the same input (the state input (s_t, c_{t+1}) tells them apart)."""
+    from learned.checkpoint import build_agent
+    from learned.clock import advance
+
+    obs = torch.zeros(2, 28)
+    w = torch.tensor([[10.0], [25.0]])
+    nxt = np.tile(np.array([2.4, 0.0] * 14), (2, 1))
+    clock = np.stack([advance(nxt[i:i + 1], np.array([-float(w[i])]), 0.0165, "angular", 2.4)[0] for i in range(2)])
+    dev = 0.1 * torch.ones(2, 28)
+    for inp, same in (("phase", True), ("state", False)):
+        cfg = TrainConfig(variant="cvae", recipe="clock", oscillator="angular", beta=1.0, policy_input=inp)
+        agent = build_agent(cfg)
+        c, cn = torch.as_tensor(clock, dtype=torch.float32), torch.as_tensor(nxt, dtype=torch.float32)
+        x = agent.input_from_mu(obs, c + dev, w, cn, c)
+        assert torch.allclose(x[0], x[1], atol=1e-5) == same
+    with pytest.raises(CpgbenchError, match="policy input 'phase' needs the clock recipe"):
+        TrainConfig(variant="cvae", recipe="thesis", policy_input="phase")
