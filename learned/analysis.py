@@ -4,7 +4,9 @@ encoded states turn at the oscillator's frequency.
 ``encoded_rotation`` runs one episode and measures, pair by pair, the encoded state's mean angular velocity
 (unwrapped phase over time) and its distance from the limit cycle; ``check_run`` evaluates a checkpoint over
 omega with the shared evaluator and scores it against explicit criteria (a :class:`Criteria`, written beside
-the result).  A run is judged on its own numbers: nothing here knows what the answer should be.
+the result).  ``gait_maps`` (clock recipe) measures whether the policy plays one gait at every omega: the mean
+action per clock-phase bin at each omega, and its correlation with the map at each trained omega.  A run is
+judged on its own numbers: nothing here knows what the answer should be.
 """
 
 from __future__ import annotations
@@ -59,6 +61,48 @@ def encoded_rotation(ctrl, omega: float, steps: int = 500, seed: int = 0) -> dic
             "mean_rel_radius_error": rel.mean(axis=0).tolist(), "max_rel_radius_error": rel.max(axis=0).tolist()}
 
 
+def phase_map(phase: np.ndarray, actions: np.ndarray, bins: int = 16) -> np.ndarray:
+    """Mean action per phase bin over [-pi, pi): (bins, act_dim), NaN rows for bins never visited."""
+    idx = np.clip(((np.asarray(phase) + np.pi) % (2 * np.pi) / (2 * np.pi) * bins).astype(int), 0, bins - 1)
+    out = np.full((bins, actions.shape[1]), np.nan)
+    for b in range(bins):
+        if (idx == b).any():
+            out[b] = actions[idx == b].mean(0)
+    return out
+
+
+def map_correlation(a: np.ndarray, b: np.ndarray) -> float:
+    """Pearson correlation of two phase maps over the bins both visited (1: the same gait shape)."""
+    ok = np.isfinite(a).all(1) & np.isfinite(b).all(1)
+    return float(np.corrcoef(a[ok].ravel(), b[ok].ravel())[0, 1]) if ok.sum() > 1 else float("nan")
+
+
+def gait_maps(ctrl, omegas, steps: int = 600, skip: int = 100, seed: int = 0) -> dict:
+    """Per omega, the policy's phase-to-action map against the clock's phase (pair 0) after ``skip`` steps,
+    and its correlation with the map at each trained omega; ``{}`` for a controller without a clock."""
+    if getattr(ctrl.cfg, "recipe", None) != "clock" or ctrl.agent.rep is None:
+        return {}
+    maps = {}
+    for w in sorted(set(float(x) for x in omegas) | set(ctrl.trained_omegas)):
+        env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
+        obs, _ = env.reset(seed=seed)
+        ctrl.reset(w, seed)
+        acts, phases = [], []
+        for t in range(steps):
+            a = ctrl.act(obs)
+            if t >= skip:
+                acts.append(a)
+                phases.append(np.arctan2(ctrl.clock[0, 1], ctrl.clock[0, 0]))
+            obs, _, term, _, _ = env.step(a)
+            if term:
+                break
+        env.close()
+        if len(acts) > 1:
+            maps[w] = phase_map(np.array(phases), np.array(acts))
+    return {w: {f"corr_{t:g}": map_correlation(m, maps[t]) for t in ctrl.trained_omegas if t in maps}
+            for w, m in maps.items()}
+
+
 def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int = 1000, executor=None,
               progress=None) -> dict:
     """Evaluate ``ctrl`` over ``omegas`` x ``seeds`` and score it; returns records, per-omega means and verdicts."""
@@ -84,6 +128,7 @@ def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int =
             e.pop("states")
             rot[w] = e
     return {"criteria": asdict(criteria), "per_omega": per_omega, "tracking": trk, "rotation": rot,
+            "gait_maps": gait_maps(ctrl, criteria.walk_omegas),
             **score(per_omega, trk, rot, criteria), "records": recs}
 
 

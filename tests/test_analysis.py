@@ -3,9 +3,10 @@ shipped clock-recipe policy (a short real PyBullet run)."""
 
 import os
 
+import numpy as np
 import pytest
 
-from learned.analysis import Criteria, encoded_rotation, score
+from learned.analysis import Criteria, encoded_rotation, map_correlation, phase_map, score
 
 ZOO = os.path.join(os.path.dirname(__file__), "..", "zoo", "ant-cvae-clock", "checkpoint.pt")
 
@@ -51,3 +52,18 @@ def test_encoded_rotation_of_the_clock_policy_follows_omega():
         assert e["rotation_rel_err"] < 0.25, e
         assert max(e["mean_rel_radius_error"]) < 0.5
     assert fast["mean_angular_velocity"] > 1.8 * slow["mean_angular_velocity"]
+
+
+def test_phase_map_of_a_synthetic_gait():
+    """A gait a = (sin phi, cos phi) read at two clock speeds gives the same map (corr 1); the gait shifted by
+    half a cycle gives corr -1; bins never visited are NaN and left out."""
+    t = np.arange(400)
+    maps = []
+    for w, shift in ((10.0, 0.0), (25.0, 0.0), (25.0, np.pi)):
+        phi = np.angle(np.exp(1j * w * 0.0165 * t))
+        maps.append(phase_map(phi, np.stack([np.sin(phi + shift), np.cos(phi + shift)], 1)))
+    assert np.isfinite(maps[0]).all() and maps[0].shape == (16, 2)
+    assert map_correlation(maps[0], maps[1]) == pytest.approx(1.0, abs=0.02)
+    assert map_correlation(maps[0], maps[2]) == pytest.approx(-1.0, abs=0.02)
+    half = phase_map(np.linspace(0, 3.0, 50), np.ones((50, 2)))
+    assert np.isnan(half[:8]).all() and np.isfinite(half[8:]).all()
