@@ -12,8 +12,10 @@ VARIANTS = ("cvae", "vae", "mlp")
 RECIPES = ("thesis", "warmup-floor", "clock")
 # what the policy is given (the clock recipe): "state" = (s_t, c_{t+1}), Eq. 3.4's pair with the clock's next
 # state as s_hat_{t+1}; "phase" = (s_t - c_t, c_{t+1}): the encoded state's deviation from the clock and the
-# clock's next state, from which the clock's speed cannot be read (issue 6: one phase-to-action map for all omegas)
-POLICY_INPUTS = ("state", "phase")
+# clock's next state, from which the clock's speed cannot be read (issue 6: one phase-to-action map for all omegas);
+# "obs" = (o_t, s_t, c_{t+1}): the normalized observation as well, a sensory-feedback path beside the encoding
+# (issue 6: the encoding, pulled onto the clock, carries little of the heading the policy needs to steer)
+POLICY_INPUTS = ("state", "phase", "obs")
 DEFAULT_RECIPE = "clock"  # the scripts' default: the recipe that walks and modulates (README, issue 6)
 # What a non-thesis recipe changes besides its own mechanism: omega read as the cycle's angular frequency
 # (the thesis reads Eq. 2.1 so) and beta applied to the normalized intrinsic term.  `thesis` is Table 4.2.
@@ -79,8 +81,8 @@ class TrainConfig:
                                 "(its recipe is 'thesis': plain PPO)")
         if self.policy_input not in POLICY_INPUTS:
             raise CpgbenchError(f"unknown policy input {self.policy_input!r}; choose one of {', '.join(POLICY_INPUTS)}")
-        if self.policy_input == "phase" and (self.recipe != "clock" or self.variant == "mlp"):
-            raise CpgbenchError("policy input 'phase' needs the clock recipe and a representation model")
+        if self.policy_input != "state" and (self.recipe != "clock" or self.variant == "mlp"):
+            raise CpgbenchError(f"policy input {self.policy_input!r} needs the clock recipe and a representation model")
         if self.omega_range is not None:
             lo, hi = (check_omega(w) for w in self.omega_range)
             if hi <= lo:

@@ -40,7 +40,8 @@ def main() -> None:
     ap.add_argument("--no-intrinsic-norm", action="store_true",
                     help="non-thesis recipes: use the raw -beta * d2 of Eq. 3.5 (ablation)")
     ap.add_argument("--policy-input", choices=POLICY_INPUTS, default=d.policy_input,
-                    help="clock recipe: state = (s_t, c_{t+1}); phase = (s_t - c_t, c_{t+1}), the clock's speed hidden")
+                    help="clock recipe: state = (s_t, c_{t+1}); phase = (s_t - c_t, c_{t+1}), the clock's speed "
+                         "hidden; obs = (o_t, s_t, c_{t+1}), the observation beside the pair")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
