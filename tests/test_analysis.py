@@ -67,3 +67,24 @@ def test_phase_map_of_a_synthetic_gait():
     assert map_correlation(maps[0], maps[2]) == pytest.approx(-1.0, abs=0.02)
     half = phase_map(np.linspace(0, 3.0, 50), np.ones((50, 2)))
     assert np.isnan(half[:8]).all() and np.isfinite(half[8:]).all()
+
+
+def test_group_summary_counts_runs_and_averages_over_them():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "check_runs", os.path.join(os.path.dirname(__file__), "..", "scripts", "check_runs.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+
+    def row(label, progress, slope, walks):
+        po = {w: {"min_progress": p, "falls": 0, "observed_omega": w * slope} for w, p in
+              zip((10.0, 15.0, 20.0, 25.0), progress)}
+        return {"label": label, "per_omega": po, "tracking": {"slope_vs_cycle": slope}, "walks": walks,
+                "modulates": slope >= 0.5, "rotates": True, "passes": walks and slope >= 0.5}
+
+    rows = [row("a0", (600, 600, 600, 600), 1.0, True), row("a1", (0, 200, 400, 600), 0.0, False),
+            row("b0", (100, 100, 100, 100), 1.0, False)]
+    md = mod.group_markdown(rows, ["a", "a", "b"], (10.0, 15.0, 20.0, 25.0)).splitlines()
+    assert md[2] == "| a | a0, a1 | 300 | 400 | 500 | 600 | 0 | 0.50 | 5.0 / 12.5 | 1 / 2 | 1 / 2 | 2 / 2 | 1 / 2 |"
+    assert md[3].startswith("| b | b0 | 100 |") and md[3].endswith("| 0 / 1 | 1 / 1 | 1 / 1 | 0 / 1 |")

@@ -89,6 +89,8 @@ def test_report_and_plots(tiny, tmp_path):
     (["check_runs.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
     (["check_runs.py", "--checkpoint", "/a.pt", "/b.pt", "--label", "a", "--out", "/tmp/x"],
      "1 labels for 2 checkpoints"),
+    (["check_runs.py", "--checkpoint", "/a.pt", "/b.pt", "--group", "g", "--out", "/tmp/x"],
+     "1 groups for 2 checkpoints"),
     (["train_learned.py", "--warmup", "0.5", "2"], "warmup fractions"),
 ])
 def test_bad_input_gets_one_line_errors(args, message):
