@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 
 import numpy as np
@@ -20,6 +21,29 @@ def mean_ci(values: Sequence[float]) -> tuple[float, float]:
         return float(v[0]), 0.0
     t = _T95[len(v) - 2] if len(v) - 1 <= len(_T95) else 1.96
     return float(v.mean()), float(t * v.std(ddof=1) / np.sqrt(len(v)))
+
+
+def permutation_pvalue(a: Sequence[float], b: Sequence[float], max_splits: int = 200_000, seed: int = 0) -> float:
+    """Two-sided permutation test of equal means: the share of relabelings of a + b into groups of len(a) and
+    len(b) whose |mean difference| is at least the observed one (exact when there are at most ``max_splits``
+    relabelings, else that many random ones)."""
+    x = np.concatenate([np.asarray(a, dtype=float), np.asarray(b, dtype=float)])
+    n, k = len(x), len(a)
+    obs = abs(np.mean(x[:k]) - np.mean(x[k:]))
+    total = x.sum()
+
+    def diff(idx) -> float:
+        s = x[list(idx)].sum()
+        return abs(s / k - (total - s) / (n - k))
+
+    from math import comb
+
+    if comb(n, k) <= max_splits:
+        d = np.array([diff(c) for c in itertools.combinations(range(n), k)])
+    else:
+        rng = np.random.default_rng(seed)
+        d = np.array([diff(rng.permutation(n)[:k]) for _ in range(max_splits)])
+    return float(np.mean(d >= obs - 1e-12))
 
 
 def by_omega(records: Sequence[dict], key: str) -> dict[float, tuple[float, float]]:

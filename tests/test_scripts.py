@@ -92,6 +92,7 @@ def test_report_and_plots(tiny, tmp_path):
     (["check_runs.py", "--checkpoint", "/a.pt", "/b.pt", "--group", "g", "--out", "/tmp/x"],
      "1 groups for 2 checkpoints"),
     (["train_learned.py", "--warmup", "0.5", "2"], "warmup fractions"),
+    (["compare_returns.py", "--runs", "/nope", "--reference", "/nope2"], "no progress.csv in /nope"),
 ])
 def test_bad_input_gets_one_line_errors(args, message):
     p = script(*args, ok=False)

@@ -1,6 +1,6 @@
 import pytest
 
-from cpgbench.stats import mean_ci, tracking
+from cpgbench.stats import mean_ci, permutation_pvalue, tracking
 
 
 def test_mean_ci_hand_computed():
@@ -17,3 +17,12 @@ def test_tracking_slope_and_errors():
     assert t["rel_err_cycle_trained"] == pytest.approx((0.4 + 0.46) / 2)
     flat = [{"omega": w, "observed_omega": 9.0, "cycle_omega": w} for w in (10.0, 25.0)]
     assert tracking(flat)["slope_vs_cycle"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_permutation_pvalue_by_hand():
+    # a = {0, 1} vs b = {2, 3}: of the 6 relabelings into two pairs, only {0,1}|{2,3} and {2,3}|{0,1} have a mean
+    # difference as large as the observed 2
+    assert permutation_pvalue([0, 1], [2, 3]) == pytest.approx(2 / 6)
+    assert permutation_pvalue([1, 2, 3], [1, 2, 3]) == 1.0
+    far = permutation_pvalue(list(range(10)), list(range(100, 110)), max_splits=5000)  # sampled branch
+    assert far < 0.001
