@@ -103,6 +103,41 @@ def gait_maps(ctrl, omegas, steps: int = 600, skip: int = 100, seed: int = 0) ->
             for w, m in maps.items()}
 
 
+HEADING = 1  # sin(angle to the walk target) in the stock envs' observation (z, sin, cos, 0.3 v, roll, pitch, ...)
+
+
+def _r2(x: np.ndarray, y: np.ndarray) -> float:
+    """Share of y's variance a least-squares affine fit on x explains."""
+    a = np.c_[x, np.ones(len(x))]
+    coef, *_ = np.linalg.lstsq(a, y, rcond=None)
+    return float(1.0 - (y - a @ coef).var() / y.var()) if y.var() > 0 else float("nan")
+
+
+def heading_information(ctrl, omega: float, steps: int = 1000, seeds=(0, 1)) -> dict:
+    """How much of the heading (sin of the angle to the walk target) a linear read-out recovers from what the
+    clock-recipe policy is given of the robot: the encoding's deviation from the clock, s_t - c_t, against the
+    (normalized) observation itself; over ``steps`` steps per reset seed."""
+    dev, nobs, head = [], [], []
+    for seed in seeds:
+        env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
+        obs, _ = env.reset(seed=seed)
+        ctrl.reset(omega, seed)
+        for t in range(steps):
+            c = None if ctrl.clock is None else ctrl.clock[0].copy()
+            a = ctrl.act(obs)
+            if t > 0:  # the controller's clock exists from its first act
+                dev.append(ctrl.last_state - c)
+                nobs.append(ctrl.norm.obs(obs[None])[0])
+                head.append(obs[HEADING])
+            obs, _, term, _, _ = env.step(a)
+            if term:
+                break
+        env.close()
+    y = np.array(head)
+    return {"omega": float(omega), "samples": len(y), "heading_var": float(y.var()),
+            "r2_from_latent": _r2(np.array(dev), y), "r2_from_obs": _r2(np.array(nobs), y)}
+
+
 def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int = 1000, executor=None,
               progress=None) -> dict:
     """Evaluate ``ctrl`` over ``omegas`` x ``seeds`` and score it; returns records, per-omega means and verdicts."""

@@ -6,7 +6,7 @@ import os
 import numpy as np
 import pytest
 
-from learned.analysis import Criteria, encoded_rotation, map_correlation, phase_map, score
+from learned.analysis import Criteria, encoded_rotation, heading_information, map_correlation, phase_map, score
 
 ZOO = os.path.join(os.path.dirname(__file__), "..", "zoo", "ant-cvae-clock", "checkpoint.pt")
 
@@ -88,3 +88,14 @@ def test_group_summary_counts_runs_and_averages_over_them():
     md = mod.group_markdown(rows, ["a", "a", "b"], (10.0, 15.0, 20.0, 25.0)).splitlines()
     assert md[2] == "| a | a0, a1 | 300 | 400 | 500 | 600 | 0 | 0.50 | 5.0 / 12.5 | 1 / 2 | 1 / 2 | 2 / 2 | 1 / 2 |"
     assert md[3].startswith("| b | b0 | 100 |") and md[3].endswith("| 0 / 1 | 1 / 1 | 1 / 1 | 0 / 1 |")
+
+
+def test_heading_information_reads_the_heading_exactly_from_the_observation():
+    """The heading is an observation entry, so its read-out from the (affinely normalized) observation is exact;
+    from the clock policy's latent deviation it is whatever the encoder kept (between 0 and 1)."""
+    from learned.policy import LearnedController
+
+    h = heading_information(LearnedController(ZOO), 15.0, steps=60, seeds=(0,))
+    assert h["samples"] == 59 and h["heading_var"] > 0
+    assert h["r2_from_obs"] == pytest.approx(1.0, abs=1e-6)
+    assert -1e-9 <= h["r2_from_latent"] <= 1.0
