@@ -110,8 +110,8 @@ class Agent(nn.Module):
         return torch.cat([mu, nxt], -1)
 
     def make_policy_input(self, obs: torch.Tensor, omega: torch.Tensor, clock_next: torch.Tensor | None = None,
-                  clock: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """(s_t, s_hat_{t+1}) for the policy, encoding ``obs``; and s_t (``None`` for the MLP)."""
+                          clock: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The policy's input (:meth:`input_from_mu`), encoding ``obs``; and s_t (``None`` for the MLP)."""
         mu = None if self.rep is None else self.encode(obs, omega)[0]
         return self.input_from_mu(obs, mu, omega, clock_next, clock), mu
 
