@@ -54,3 +54,25 @@ def test_zoo_readme_table_is_the_one_computed_from_the_entries():
     text = open(os.path.join(ZOO, "README.md")).read()
     shipped = text.split(zt.BEGIN, 1)[1].split(zt.END, 1)[0].strip()
     assert shipped == zt.table().strip(), "zoo/README.md is stale: run python scripts/zoo_table.py --write"
+
+
+def test_mlp_vs_sb3_comparison_is_reproduced_from_the_shipped_progress_files(tmp_path):
+    """zoo/ant-mlp/seeds/compare.json (the README's issue-4 numbers) recomputed from the progress.csv files
+    beside it: every seed counted, the MLP mean >= 2,200 and no detectable difference from SB3."""
+    import subprocess
+    import sys
+
+    seeds = os.path.join(ZOO, "ant-mlp", "seeds")
+    with open(os.path.join(seeds, "compare.json")) as f:
+        shipped = json.load(f)
+    runs = sorted(glob.glob(os.path.join(seeds, "ant-mlp-s*")))
+    ref = sorted(glob.glob(os.path.join(seeds, "sb3-ppo-s*")))
+    assert len(shipped["runs"]["returns"]) == len(runs) >= 2 and len(shipped["reference"]["returns"]) == len(ref)
+    out = str(tmp_path / "compare.json")
+    subprocess.run([sys.executable, os.path.join(ZOO, "..", "scripts", "compare_returns.py"), "--runs", *runs,
+                    "--reference", *ref, "--out", out], check=True, capture_output=True, timeout=120)
+    with open(out) as f:
+        again = json.load(f)
+    for k in ("runs", "reference"):
+        assert again[k]["returns"] == pytest.approx(shipped[k]["returns"])
+    assert again["runs"]["mean"] >= 2200.0 and again["permutation_p"] > 0.05
