@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
+from math import comb
 
 import numpy as np
 
@@ -35,8 +36,6 @@ def permutation_pvalue(a: Sequence[float], b: Sequence[float], max_splits: int =
     def diff(idx) -> float:
         s = x[list(idx)].sum()
         return abs(s / k - (total - s) / (n - k))
-
-    from math import comb
 
     if comb(n, k) <= max_splits:
         d = np.array([diff(c) for c in itertools.combinations(range(n), k)])

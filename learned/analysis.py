@@ -78,8 +78,9 @@ def map_correlation(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def gait_maps(ctrl, omegas, steps: int = 600, skip: int = 100, seed: int = 0) -> dict:
-    """Per omega, the policy's phase-to-action map against the clock's phase (pair 0) after ``skip`` steps,
-    and its correlation with the map at each trained omega; ``{}`` for a controller without a clock."""
+    """Per omega, the policy's phase-to-action map after ``skip`` steps — each action binned by the phase of the
+    clock state it was chosen for (c_{t+1}, pair 0) — and its correlation with the map at each trained omega;
+    ``{}`` for a controller without a clock."""
     if getattr(ctrl.cfg, "recipe", None) != "clock" or ctrl.agent.rep is None:
         return {}
     maps = {}
@@ -107,7 +108,10 @@ HEADING = 1  # sin(angle to the walk target) in the stock envs' observation (z, 
 
 
 def _r2(x: np.ndarray, y: np.ndarray) -> float:
-    """Share of y's variance a least-squares affine fit on x explains."""
+    """Share of y's variance a least-squares affine fit on x explains; NaN with fewer than 3 samples per fitted
+    coefficient (an episode that ends early would otherwise be fitted, not read out)."""
+    if len(y) < 3 * (x.shape[1] + 1):
+        return float("nan")
     a = np.c_[x, np.ones(len(x))]
     coef, *_ = np.linalg.lstsq(a, y, rcond=None)
     return float(1.0 - (y - a @ coef).var() / y.var()) if y.var() > 0 else float("nan")

@@ -19,10 +19,11 @@ from _cli import run  # noqa: E402
 
 
 def load_rows(paths: list[str]) -> tuple[dict[str, dict], list[str]]:
-    """Run rows by label from check.json files (per-omega keys back to floats), and each file's command."""
+    """Run rows by label from check.json files (per-omega keys back to floats), and each file's command; a label
+    in two files is an error (which one is meant would be a guess)."""
     from cpgbench.errors import CpgbenchError
 
-    rows, commands = {}, []
+    rows, commands, source = {}, [], {}
     for p in paths:
         if not os.path.exists(p):
             raise CpgbenchError(f"no check file {p}")
@@ -34,7 +35,10 @@ def load_rows(paths: list[str]) -> tuple[dict[str, dict], list[str]]:
             r["gait_maps"] = {float(w): v for w, v in r.get("gait_maps", {}).items()}
             if r.get("heading"):
                 r["heading"] = {float(w): v for w, v in r["heading"].items()}
-            rows[r["label"]] = r
+            if r["label"] in rows:
+                raise CpgbenchError(f"run label {r['label']!r} is in both {source[r['label']]} and {p}; "
+                                    "pass only one of them")
+            rows[r["label"]], source[r["label"]] = r, p
     return rows, commands
 
 

@@ -95,7 +95,10 @@ def test_heading_information_reads_the_heading_exactly_from_the_observation():
     from the clock policy's latent deviation it is whatever the encoder kept (between 0 and 1)."""
     from learned.policy import LearnedController
 
-    h = heading_information(LearnedController(ZOO), 15.0, steps=60, seeds=(0,))
-    assert h["samples"] == 59 and h["heading_var"] > 0
+    ctrl = LearnedController(ZOO)
+    h = heading_information(ctrl, 15.0, steps=100, seeds=(0,))
+    assert h["samples"] == 99 and h["heading_var"] > 0
     assert h["r2_from_obs"] == pytest.approx(1.0, abs=1e-6)
     assert -1e-9 <= h["r2_from_latent"] <= 1.0
+    short = heading_information(ctrl, 15.0, steps=40, seeds=(0,))  # 39 samples for 29 coefficients: no read-out
+    assert np.isnan(short["r2_from_latent"]) and np.isnan(short["r2_from_obs"])

@@ -98,6 +98,9 @@ def test_report_and_plots(tiny, tmp_path):
     (["summarize_checks.py", "--check", os.path.join(ROOT, "zoo", "ablation", "check.json"), "--run", "zz",
       "--group", "g", "--out", "/tmp/x"],
      "runs not in the check files: zz"),
+    (["summarize_checks.py", "--check", os.path.join(ROOT, "zoo", "ablation", "check.json"),
+      os.path.join(ROOT, "zoo", "ablation", "check.json"), "--run", "clock-s1", "--group", "g", "--out", "/tmp/x"],
+     "run label 'clock-s1' is in both"),
 ])
 def test_bad_input_gets_one_line_errors(args, message):
     p = script(*args, ok=False)
