@@ -35,20 +35,28 @@ class Criteria:
     min_rotation_steps: int = 100
 
 
+def _episode(ctrl, omega: float, steps: int, seed: int):
+    """One episode of ``ctrl`` at ``omega``, up to ``steps`` steps or a fall: yields (t, obs, c_t, action) after
+    each ``act`` (c_t: the clock state the step began with, ``None`` before the controller's first act or
+    without a clock); ``ctrl.last_state`` and ``ctrl.clock`` then hold s_t and c_{t+1}."""
+    env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
+    try:
+        obs, _ = env.reset(seed=seed)
+        ctrl.reset(omega, seed)
+        for t in range(steps):
+            c = None if getattr(ctrl, "clock", None) is None else ctrl.clock[0].copy()
+            action = ctrl.act(obs)
+            yield t, obs, c, action
+            obs, _, term, _, _ = env.step(action)
+            if term:
+                break
+    finally:
+        env.close()
+
+
 def encoded_rotation(ctrl, omega: float, steps: int = 500, seed: int = 0) -> dict:
     """One episode of ``ctrl`` at ``omega``: per-pair mean angular velocity and radius error of s_t."""
-    env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
-    obs, _ = env.reset(seed=seed)
-    ctrl.reset(omega, seed)
-    states = []
-    for _ in range(steps):
-        action = ctrl.act(obs)
-        states.append(ctrl.last_state)
-        obs, _, term, _, _ = env.step(action)
-        if term:
-            break
-    env.close()
-    S = np.array(states, dtype=float)
+    S = np.array([ctrl.last_state for _ in _episode(ctrl, omega, steps, seed)], dtype=float)
     r0 = ctrl.cfg.r0
     x, y = S[:, 0::2], S[:, 1::2]
     rel = np.abs(np.hypot(x, y) - r0) / r0
@@ -85,19 +93,11 @@ def gait_maps(ctrl, omegas, steps: int = 600, skip: int = 100, seed: int = 0) ->
         return {}
     maps = {}
     for w in sorted(set(float(x) for x in omegas) | set(ctrl.trained_omegas)):
-        env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
-        obs, _ = env.reset(seed=seed)
-        ctrl.reset(w, seed)
         acts, phases = [], []
-        for t in range(steps):
-            a = ctrl.act(obs)
+        for t, _, _, a in _episode(ctrl, w, steps, seed):
             if t >= skip:
                 acts.append(a)
                 phases.append(np.arctan2(ctrl.clock[0, 1], ctrl.clock[0, 0]))
-            obs, _, term, _, _ = env.step(a)
-            if term:
-                break
-        env.close()
         if len(acts) > 1:
             maps[w] = phase_map(np.array(phases), np.array(acts))
     return {w: {f"corr_{t:g}": map_correlation(m, maps[t]) for t in ctrl.trained_omegas if t in maps}
@@ -123,20 +123,11 @@ def heading_information(ctrl, omega: float, steps: int = 1000, seeds=(0, 1)) -> 
     (normalized) observation itself; over ``steps`` steps per reset seed."""
     dev, nobs, head = [], [], []
     for seed in seeds:
-        env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
-        obs, _ = env.reset(seed=seed)
-        ctrl.reset(omega, seed)
-        for t in range(steps):
-            c = None if ctrl.clock is None else ctrl.clock[0].copy()
-            a = ctrl.act(obs)
+        for t, obs, c, _ in _episode(ctrl, omega, steps, seed):
             if t > 0:  # the controller's clock exists from its first act
                 dev.append(ctrl.last_state - c)
                 nobs.append(ctrl.norm.obs(obs[None])[0])
                 head.append(obs[HEADING])
-            obs, _, term, _, _ = env.step(a)
-            if term:
-                break
-        env.close()
     y = np.array(head)
     return {"omega": float(omega), "samples": len(y), "heading_var": float(y.var()),
             "r2_from_latent": _r2(np.array(dev), y), "r2_from_obs": _r2(np.array(nobs), y)}
