@@ -16,6 +16,10 @@ Every step's ``info`` carries, by name:
   for ``TORQUE_CONTROL``, so it is the commanded ``torque_scale * max_torque * clip(a, -1, 1)``;
 - ``joint_vel`` (rad/s) and ``joint_pos`` (rad); ``x`` and ``vx``: the torso's x position and world x velocity.
 
+``target_angle`` (a training randomization, issue 6): the stock walk target lies 1 km straight ahead (+x), so a
+policy never has to steer; with ``target_angle > 0`` each reset moves it to a direction drawn from
+U(-target_angle, target_angle) rad, and the observation's angle to the target and the progress term follow it.
+
 Control modes: ``control="torque"`` (the stock action: torque = torque_scale * max_torque * clip(a, -1, 1)) and
 ``control="position"`` (the action is the joint target angles in rad, clipped to the joint limits, tracked by
 PyBullet's ``POSITION_CONTROL`` with ``positionGains=position_gain``, ``velocityGains=velocity_gain`` and the
@@ -105,6 +109,7 @@ class LocomotionEnv(gymnasium.Env):
         velocity_gain: float = 1.0,
         torque_scale: float = 1.0,
         fast: bool = True,
+        target_angle: float = 0.0,
     ):
         self.spec_robot = robot_spec(env_id)
         if control not in CONTROL_MODES:
@@ -114,6 +119,8 @@ class LocomotionEnv(gymnasium.Env):
                 raise CpgbenchError(f"{name} must be a finite number >= 0, got {val!r}")
         if not np.isfinite(torque_scale) or torque_scale <= 0:
             raise CpgbenchError(f"torque_scale must be a finite number > 0, got {torque_scale!r}")
+        if not np.isfinite(target_angle) or not 0.0 <= target_angle <= math.pi:
+            raise CpgbenchError(f"target_angle must lie in [0, pi] rad, got {target_angle!r}")
         if control == "position" and not fast:
             raise CpgbenchError("control='position' needs the fast step (fast=True)")
         self.env_id = env_id
@@ -122,6 +129,7 @@ class LocomotionEnv(gymnasium.Env):
         self.velocity_gain = float(velocity_gain)
         self.torque_scale = float(torque_scale)
         self.fast = fast
+        self.target_angle = float(target_angle)
         self.stock = _stock_env(env_id)
         self.observation_space = self.stock.observation_space
         self.action_space = self.stock.action_space
@@ -139,6 +147,8 @@ class LocomotionEnv(gymnasium.Env):
         if not self._cached:
             self._cache_ids()
         r = self.stock.robot
+        if self.target_angle > 0.0:
+            obs = self._draw_target(obs)
         self._potential = float(self.stock.potential)
         self._initial_z = r.initial_z
         self._feet = np.zeros(len(self.spec_robot.foot_names), dtype=np.float32)
@@ -155,6 +165,22 @@ class LocomotionEnv(gymnasium.Env):
             "vx": 0.0,
         }
         return obs, dict(self._info0)
+
+    def _draw_target(self, obs: np.ndarray) -> np.ndarray:
+        """Move the walk target (1 km away) to a direction drawn from U(-target_angle, target_angle) rad, and
+        recompute what depends on it: the observation's angle to the target (entries 1, 2) and the potential."""
+        st, r = self.stock, self.stock.robot
+        theta = float(self.np_random.uniform(-self.target_angle, self.target_angle))
+        st.walk_target_x = r.walk_target_x = 1e3 * math.cos(theta)
+        st.walk_target_y = r.walk_target_y = 1e3 * math.sin(theta)
+        bx, by = float(r.body_xyz[0]), float(r.body_xyz[1])
+        dx, dy = st.walk_target_x - bx, st.walk_target_y - by
+        angle = math.atan2(dy, dx) - float(r.body_rpy[2])
+        obs = obs.copy()
+        obs[1], obs[2] = math.sin(angle), math.cos(angle)
+        r.walk_target_dist = math.hypot(dx, dy)
+        st.potential = -r.walk_target_dist / st.scene.dt
+        return obs
 
     def _cache_ids(self) -> None:
         st, r = self.stock, self.stock.robot
@@ -330,9 +356,12 @@ def make_env(
     torque_scale: float = 1.0,
     fast: bool = True,
     max_episode_steps: int | None = MAX_EPISODE_STEPS,
+    target_angle: float = 0.0,
 ) -> gymnasium.Env:
-    """An instrumented env for ``env_id`` (one of :data:`SUPPORTED_ENVS`), with gymnasium's ``TimeLimit``."""
-    env = LocomotionEnv(env_id, control, position_gain, velocity_gain, torque_scale, fast)
+    """An instrumented env for ``env_id`` (one of :data:`SUPPORTED_ENVS`), with gymnasium's ``TimeLimit``;
+    ``target_angle`` > 0 draws the walk target's direction from U(-target_angle, target_angle) rad at each reset
+    (a training randomization, issue 6; 0 = the stock target straight ahead along +x)."""
+    env = LocomotionEnv(env_id, control, position_gain, velocity_gain, torque_scale, fast, target_angle)
     if max_episode_steps:
         env = gymnasium.wrappers.TimeLimit(env, max_episode_steps)
     return env

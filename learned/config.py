@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, replace
 
 from cpgbench.envs import robot_spec
@@ -67,6 +68,9 @@ class TrainConfig:
     warmup_end: float = 0.6  # warmup_end <= warmup_start: no ramp (full weight from the first update)
     intrinsic_norm: bool = True  # False: the raw -beta * d2 of Eq. 3.5 (ablation of the normalization)
     policy_input: str = "state"  # POLICY_INPUTS; "phase" only with the clock recipe
+    # training only (issue 6): the walk target's direction drawn from U(-target_angle, target_angle) rad at each
+    # reset, so the policy must steer; 0 = the stock target straight ahead.  Evaluation always uses the stock one.
+    target_angle: float = 0.0
 
     def __post_init__(self):
         robot_spec(self.env_id)
@@ -93,6 +97,8 @@ class TrainConfig:
             [check_omega(w) for w in self.omegas]
         if not (0.0 <= self.warmup_start <= 1.0 and 0.0 <= self.warmup_end <= 1.0):
             raise CpgbenchError(f"warmup fractions must lie in [0, 1], got {self.warmup_start}, {self.warmup_end}")
+        if not 0.0 <= self.target_angle <= math.pi:
+            raise CpgbenchError(f"target angle must lie in [0, pi] rad, got {self.target_angle}")
         if (self.num_envs * self.n_steps) % self.minibatches:
             raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
         if self.timesteps < self.num_envs * self.n_steps:

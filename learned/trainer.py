@@ -102,7 +102,7 @@ class Trainer:
         os.makedirs(out, exist_ok=True)
         if not self.commits or self.commits[-1] != self.code_commit:
             self.commits.append(self.code_commit)  # one entry per resumed segment that ran other code
-        self.envs = BatchVectorEnv(cfg.env_id, cfg.num_envs, workers=cfg.workers)
+        self.envs = BatchVectorEnv(cfg.env_id, cfg.num_envs, workers=cfg.workers, target_angle=cfg.target_angle)
         self.dt = 0.0165
         self._rows: list[dict] = self._read_log() if resume else []
 

@@ -42,6 +42,9 @@ def main() -> None:
     ap.add_argument("--policy-input", choices=POLICY_INPUTS, default=d.policy_input,
                     help="clock recipe: state = (s_t, c_{t+1}); phase = (s_t - c_t, c_{t+1}), the clock's speed "
                          "hidden; obs = (o_t, s_t, c_{t+1}), the observation beside the pair")
+    ap.add_argument("--target-angle", type=float, default=d.target_angle, metavar="RAD",
+                    help="training only: draw the walk target's direction from U(-RAD, RAD) at each reset, so the "
+                         "policy must steer (0 = the stock target straight ahead; evaluation always uses it)")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
@@ -58,7 +61,7 @@ def main() -> None:
     over = {"sigma_o": a.sigma_o, "lr": a.lr, "n_steps": a.n_steps,
             "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed,
             "warmup_start": a.warmup[0], "warmup_end": a.warmup[1], "intrinsic_norm": not a.no_intrinsic_norm,
-            "policy_input": a.policy_input}
+            "policy_input": a.policy_input, "target_angle": a.target_angle}
     if a.omega_range is not None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:
