@@ -13,6 +13,9 @@ def test_unknown_env_and_bad_settings():
         make_env("AntBulletEnv-v0", control="position", position_gain=-1.0)
     with pytest.raises(CpgbenchError, match="torque_scale"):
         make_env("AntBulletEnv-v0", torque_scale=0.0)
+    for bad in (-0.1, 4.0, float("nan")):
+        with pytest.raises(CpgbenchError, match="target_angle"):
+            make_env("AntBulletEnv-v0", target_angle=bad)
 
 
 @pytest.mark.sim
@@ -39,6 +42,35 @@ def test_fast_step_matches_stock_over_full_episodes(env_id):
             assert sum(s1[4][k] for k in terms) == pytest.approx(s1[1])
             if s1[2] or s1[3]:
                 break
+
+
+@pytest.mark.sim
+def test_target_angle_moves_the_target_and_everything_that_reads_it():
+    """The drawn target direction reaches the reset observation, the stock robot's own state and the progress
+    term: the fast step and the stock step (which reads the robot's target) agree step by step."""
+    fast, stock = make_env("AntBulletEnv-v0", target_angle=1.0), make_env("AntBulletEnv-v0", fast=False,
+                                                                         target_angle=1.0)
+    rng = np.random.default_rng(2)
+    angles = []
+    for seed in (0, 1, 2):
+        o1, _ = fast.reset(seed=seed)
+        o2, _ = stock.reset(seed=seed)
+        np.testing.assert_array_equal(o1, o2)
+        st = fast.unwrapped.stock
+        np.testing.assert_allclose(st.robot.calc_state()[1:3], o1[1:3], atol=1e-6)  # the robot's own reading
+        theta = np.arctan2(st.walk_target_y, st.walk_target_x)
+        assert abs(theta) <= 1.0 and np.hypot(st.walk_target_x, st.walk_target_y) == pytest.approx(1e3)
+        angles.append(np.arctan2(o1[1], o1[2]))
+        for _ in range(200):
+            a = rng.uniform(-1, 1, 8).astype(np.float32)
+            s1, s2 = fast.step(a), stock.step(a)
+            np.testing.assert_allclose(s1[0], s2[0], rtol=1e-6, atol=1e-6)
+            assert s1[4]["progress"] == pytest.approx(s2[4]["progress"], abs=1e-4)
+            if s1[2]:
+                break
+    assert len({round(float(x), 3) for x in angles}) == 3  # a fresh direction at each reset
+    o, _ = make_env("AntBulletEnv-v0").reset(seed=0)
+    assert abs(np.arctan2(o[1], o[2])) < 1e-3  # the default: the stock target straight ahead
 
 
 @pytest.mark.sim

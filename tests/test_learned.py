@@ -58,6 +58,9 @@ def test_bad_configs():
         load_checkpoint("/nonexistent/checkpoint.pt")
     with pytest.raises(CpgbenchError, match="warmup"):
         TrainConfig(warmup_start=0.2, warmup_end=1.5)
+    for bad in (-1.0, 3.5, float("nan")):
+        with pytest.raises(CpgbenchError, match="target angle"):
+            TrainConfig(target_angle=bad)
 
 
 def test_recipe_defaults_keep_table_4_2_for_the_thesis_recipe():
