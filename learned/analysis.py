@@ -133,6 +133,26 @@ def heading_information(ctrl, omega: float, steps: int = 1000, seeds=(0, 1)) -> 
             "r2_from_latent": _r2(np.array(dev), y), "r2_from_obs": _r2(np.array(nobs), y)}
 
 
+def conditioning_swap(ctrl, omegas, seeds=(0, 1), steps: int = 1000, executor=None) -> list[dict]:
+    """At each of ``omegas``, the clock-recipe policy evaluated with the encoder conditioned on that omega (the
+    normal controller) and on each trained omega instead, the clock running at the episode's omega throughout:
+    does the policy walk when its latent input comes from a conditioning value it was trained on?"""
+    rows = []
+    try:
+        for w in omegas:
+            for enc in dict.fromkeys([float(w), *ctrl.trained_omegas]):
+                ctrl.condition_encoder_on(None if enc == float(w) else enc)
+                recs = evaluate(ctrl, [w], seeds, steps, executor=executor)
+                prog = [r["progress_return"] for r in recs]
+                rows.append({"omega": float(w), "encoder_omega": enc, "mean_progress": float(np.mean(prog)),
+                             "min_progress": float(min(prog)), "falls": int(sum(r["fell"] for r in recs)),
+                             "observed_omega": float(np.mean([r["observed_omega"] for r in recs])),
+                             "path_length": float(np.mean([r["path_length"] for r in recs]))})
+    finally:
+        ctrl.condition_encoder_on(None)
+    return rows
+
+
 def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int = 1000, executor=None,
               progress=None) -> dict:
     """Evaluate ``ctrl`` over ``omegas`` x ``seeds`` and score it; returns records, per-omega means and verdicts."""

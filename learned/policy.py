@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from cpgbench.envs import robot_spec
-from cpgbench.errors import check_omega
+from cpgbench.errors import CpgbenchError, check_omega
 from cpgbench.oscillator import cycle_frequency, euler_cycle
 from learned.checkpoint import DT, build_agent, load_checkpoint
 from learned.clock import SUBSTEPS, advance, project_to_cycle
@@ -35,6 +35,16 @@ class LearnedController:
         mlp = self.cfg.variant == "mlp"  # the MLP reference does not see omega
         self.trained_omegas = tuple(self.cfg.omegas) if self.cfg.omega_range is None and not mlp else ()
         self.last_state: np.ndarray | None = None
+        self.encoder_omega: float | None = None  # see :meth:`condition_encoder_on`
+
+    def condition_encoder_on(self, omega: float | None) -> None:
+        """Diagnostic (clock recipe): feed the encoder this omega while the clock keeps running at the episode's
+        own omega (``None``: the episode's omega, the normal controller); see
+        :func:`learned.analysis.conditioning_swap`."""
+        if omega is not None and (self.cfg.recipe != "clock" or self.agent.rep is None):
+            raise CpgbenchError(f"{self.path}: conditioning the encoder apart from the clock needs a clock-recipe "
+                                f"representation model (this is {self.cfg.variant}, recipe {self.cfg.recipe})")
+        self.encoder_omega = None if omega is None else check_omega(omega)
 
     def env_kwargs(self) -> dict:
         return {"control": "torque", "torque_scale": self.torque_scale}
@@ -47,7 +57,7 @@ class LearnedController:
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = torch.as_tensor(self.norm.obs(obs[None]), dtype=torch.float32)
-        w = torch.tensor([[self.omega]], dtype=torch.float32)
+        w = torch.tensor([[self.omega if self.encoder_omega is None else self.encoder_omega]], dtype=torch.float32)
         cn = c = None
         if self.cfg.recipe == "clock" and self.agent.rep is not None:
             if self.clock is None:

@@ -27,6 +27,7 @@ def markdown(rows: list[dict], walk_omegas) -> str:
                "monotonic", "err vs cycle (trained / untrained)", "encoded w / cycle (trained)",
                "action-map corr with trained @" + ", ".join(f"{w:g}" for w in walk_omegas),
                "heading R2 from s_t - c_t @" + ", ".join(f"{w:g}" for w in walk_omegas),
+               "mean progress, encoder conditioned on own omega / each trained omega",
                "walks", "modulates", "rotates"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -44,10 +45,20 @@ def markdown(rows: list[dict], walk_omegas) -> str:
                     "; ".join("/".join(_fmt(c, ".2f") for c in r.get("gait_maps", {}).get(w, {}).values()) or "—"
                               for w in walk_omegas),
                     "; ".join(_fmt(r["heading"][w]["r2_from_latent"], ".2f") for w in walk_omegas)
-                    if r.get("heading") else "—"]
+                    if r.get("heading") else "—",
+                    _swap_cell(r.get("swap"))]
                  + ["yes" if r[k] else "**no**" for k in ("walks", "modulates", "rotates")])
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _swap_cell(rows: list[dict] | None) -> str:
+    if not rows:
+        return "—"
+    by = {}
+    for x in rows:
+        by.setdefault(x["omega"], []).append(f"{x['mean_progress']:.0f}")
+    return "; ".join(f"@{w:g}: {' / '.join(v)}" for w, v in by.items())
 
 
 def group_markdown(rows: list[dict], groups: list[str], walk_omegas) -> str:
@@ -77,7 +88,7 @@ def main() -> None:
     from cpgbench.evaluator import write_csv
     from cpgbench.executor import EXECUTORS, make_executor
     from cpgbench.io import atomic_write_json, atomic_write_text
-    from learned.analysis import Criteria, check_run, heading_information
+    from learned.analysis import Criteria, check_run, conditioning_swap, heading_information
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", nargs="+", required=True)
@@ -92,6 +103,9 @@ def main() -> None:
     ap.add_argument("--heading", action="store_true",
                     help="clock recipe: also measure how much of the heading the policy's latent input carries "
                          "(learned.analysis.heading_information, 2 reset seeds per walk omega)")
+    ap.add_argument("--swap", action="store_true",
+                    help="clock recipe: also evaluate each untrained walk omega with the encoder conditioned on each "
+                         "trained omega, the clock at the episode's own (learned.analysis.conditioning_swap)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--executor", choices=EXECUTORS, default="local")
     ap.add_argument("--out", required=True)
@@ -114,6 +128,9 @@ def main() -> None:
             write_csv(res.pop("records"), os.path.join(a.out, f"eval_{label}.csv"))
             if a.heading and ctrl.cfg.recipe == "clock" and ctrl.agent.rep is not None:
                 res["heading"] = {w: heading_information(ctrl, w, a.steps) for w in crit.walk_omegas}
+            if a.swap and ctrl.cfg.recipe == "clock" and ctrl.agent.rep is not None:
+                untrained = [w for w in crit.walk_omegas if w not in ctrl.trained_omegas]
+                res["swap"] = conditioning_swap(ctrl, untrained, range(a.seeds), a.steps, executor=ex)
             res.update(label=label, checkpoint=path, recipe=ctrl.cfg.recipe, oscillator=ctrl.cfg.oscillator,
                        timesteps=ctrl.timesteps, seed=ctrl.cfg.seed)
             rows.append(res)
@@ -131,7 +148,9 @@ def main() -> None:
                       "clock-phase bin at that omega (reset seed 0, steps 100-600) with its map at each trained omega "
                       "(1 = one gait shape at both); heading R2: share of the variance of sin(angle to target) that "
                       "an affine read-out recovers from the policy's latent input s_t - c_t (2 reset seeds; from the "
-                      "observation it is 1)\n\n" + md)
+                      "observation it is 1); encoder conditioned on: mean progress at an untrained omega with the encoder fed "
+                      "that omega (the policy as trained) / each trained omega instead, the clock at the episode's own "
+                      "(`--swap`)\n\n" + md)
     print(md)
 
 

@@ -102,3 +102,43 @@ def test_heading_information_reads_the_heading_exactly_from_the_observation():
     assert -1e-9 <= h["r2_from_latent"] <= 1.0
     short = heading_information(ctrl, 15.0, steps=40, seeds=(0,))  # 39 samples for 29 coefficients: no read-out
     assert np.isnan(short["r2_from_latent"]) and np.isnan(short["r2_from_obs"])
+
+
+@pytest.mark.sim
+def test_conditioning_swap_feeds_the_encoder_another_omega_and_keeps_the_clock():
+    from cpgbench.errors import CpgbenchError
+    from cpgbench.evaluator import evaluate
+    from learned.analysis import conditioning_swap
+    from learned.policy import LearnedController
+
+    obs = np.linspace(-1.0, 1.0, 28)
+    cvae = LearnedController(ZOO)
+    acts, steps = {}, {}
+    for enc in (None, 10.0):
+        cvae.condition_encoder_on(enc)
+        cvae.reset(15.0, 0)
+        acts[enc] = cvae.act(obs)
+        c1 = cvae.clock.copy()
+        cvae.act(obs)
+        steps[enc] = np.angle((cvae.clock[0, 0::2] + 1j * cvae.clock[0, 1::2]) / (c1[0, 0::2] + 1j * c1[0, 1::2]))
+    assert not np.allclose(acts[None], acts[10.0])  # the encoder's input changed ...
+    np.testing.assert_allclose(steps[10.0], steps[None], rtol=1e-6)  # ... the clock's speed did not
+    np.testing.assert_allclose(steps[None], 15.0 * 0.0165, rtol=0.05)  # one control step at omega 15
+    cvae.condition_encoder_on(None)
+
+    vae = LearnedController(os.path.join(os.path.dirname(ZOO), "..", "ant-vae-clock", "checkpoint.pt"))
+    same = []
+    for enc in (None, 25.0):  # the VAE's encoder does not see omega: nothing changes
+        vae.condition_encoder_on(enc)
+        vae.reset(15.0, 0)
+        same.append(vae.act(obs))
+    np.testing.assert_array_equal(same[0], same[1])
+
+    rows = conditioning_swap(cvae, [15.0], seeds=(0,), steps=30)
+    assert [r["encoder_omega"] for r in rows] == [15.0, 10.0, 25.0] and cvae.encoder_omega is None
+    plain = evaluate(cvae, [15.0], seeds=(0,), steps=30)[0]
+    assert rows[0]["mean_progress"] == pytest.approx(plain["progress_return"])
+
+    mlp = LearnedController(os.path.join(os.path.dirname(ZOO), "..", "ant-mlp", "checkpoint.pt"))
+    with pytest.raises(CpgbenchError, match="clock-recipe representation model"):
+        mlp.condition_encoder_on(10.0)
