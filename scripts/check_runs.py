@@ -148,9 +148,9 @@ def main() -> None:
                       "clock-phase bin at that omega (reset seed 0, steps 100-600) with its map at each trained omega "
                       "(1 = one gait shape at both); heading R2: share of the variance of sin(angle to target) that "
                       "an affine read-out recovers from the policy's latent input s_t - c_t (2 reset seeds; from the "
-                      "observation it is 1); encoder conditioned on: mean progress at an untrained omega with the encoder fed "
-                      "that omega (the policy as trained) / each trained omega instead, the clock at the episode's own "
-                      "(`--swap`)\n\n" + md)
+                      "observation it is 1); encoder conditioned on: mean progress at an untrained omega with the "
+                      "encoder fed that omega (the policy as trained) / each trained omega instead, the clock at the "
+                      "episode's own (`--swap`)\n\n" + md)
     print(md)
 
 
