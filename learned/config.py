@@ -15,8 +15,11 @@ RECIPES = ("thesis", "warmup-floor", "clock")
 # state as s_hat_{t+1}; "phase" = (s_t - c_t, c_{t+1}): the encoded state's deviation from the clock and the
 # clock's next state, from which the clock's speed cannot be read (issue 6: one phase-to-action map for all omegas);
 # "obs" = (o_t, s_t, c_{t+1}): the normalized observation as well, a sensory-feedback path beside the encoding
-# (issue 6: the encoding, pulled onto the clock, carries little of the heading the policy needs to steer)
-POLICY_INPUTS = ("state", "phase", "obs")
+# (issue 6: the encoding, pulled onto the clock, carries little of the heading the policy needs to steer);
+# "obs-clock" = (o_t, c_{t+1}): the observation and the clock, no encoding — the CVAE's encoding depends on omega,
+# so at an untrained omega it is an input the policy never saw (measured: check_runs.py --swap); the
+# representation model then shapes the policy through the intrinsic reward only
+POLICY_INPUTS = ("state", "phase", "obs", "obs-clock")
 DEFAULT_RECIPE = "clock"  # the scripts' default: the recipe that walks and modulates (README, issue 6)
 # What a non-thesis recipe changes besides its own mechanism: omega read as the cycle's angular frequency
 # (the thesis reads Eq. 2.1 so) and beta applied to the normalized intrinsic term.  `thesis` is Table 4.2.

@@ -11,7 +11,8 @@
   log std (as in Stable-Baselines3; the thesis does not say).  The policy is fed the encoder *mean* mu_t as s_t
   (deterministic control path, identical in training and evaluation).  ``policy_input="phase"`` (clock recipe
   only) feeds (mu_t - c_t, c_{t+1}) instead: the same information less the clock's speed; ``"obs"`` feeds
-  (o_t, mu_t, c_{t+1}): the normalized observation beside the pair.
+  (o_t, mu_t, c_{t+1}): the normalized observation beside the pair; ``"obs-clock"`` feeds (o_t, c_{t+1}): the
+  observation and the clock, the encoding reaching the policy only through the intrinsic reward.
 - Value: two tanh layers of 64 on the normalized observation and the scaled omega (the value does not share
   the encoder; the thesis does not say).
 - MLP variant: a standard PPO actor-critic on the observation alone.
@@ -77,7 +78,7 @@ class Agent(nn.Module):
         self.variant, self.dt, self.form, self.r0 = variant, dt, form, r0
         self.omega_center, self.omega_half = omega_center, omega_half
         self.rep = RepresentationModel(obs_dim, variant == "cvae", hidden) if variant != "mlp" else None
-        pin = obs_dim if self.rep is None else (3 if policy_input == "obs" else 2) * obs_dim
+        pin = obs_dim if self.rep is None else (3 if policy_input == "obs" else 2) * obs_dim  # s_t: obs_dim wide
         vin = obs_dim if self.rep is None else obs_dim + 1
         self.policy = mlp([pin, hidden, hidden, act_dim], out_gain=0.01)
         self.log_std = nn.Parameter(torch.zeros(act_dim))
@@ -97,7 +98,8 @@ class Agent(nn.Module):
                       clock_next: torch.Tensor | None = None, clock: torch.Tensor | None = None) -> torch.Tensor:
         """The policy's input from an encoder mean: (s_t, s_hat_{t+1}), ``clock_next`` (the clock recipe)
         replacing the field's prediction; with ``policy_input="phase"``, (s_t - c_t, c_{t+1}) (``clock`` is
-        c_t), with ``"obs"``, (o_t, s_t, c_{t+1}); the observation itself for the MLP (``mu`` is ``None``)."""
+        c_t), with ``"obs"``, (o_t, s_t, c_{t+1}), with ``"obs-clock"``, (o_t, c_{t+1}); the observation itself
+        for the MLP (``mu`` is ``None``)."""
         if self.rep is None:
             return obs
         nxt = self.predict(mu, omega) if clock_next is None else clock_next
@@ -107,6 +109,8 @@ class Agent(nn.Module):
             return torch.cat([mu - clock, nxt], -1)
         if self.policy_input == "obs":
             return torch.cat([obs, mu, nxt], -1)
+        if self.policy_input == "obs-clock":
+            return torch.cat([obs, nxt], -1)
         return torch.cat([mu, nxt], -1)
 
     def make_policy_input(self, obs: torch.Tensor, omega: torch.Tensor, clock_next: torch.Tensor | None = None,

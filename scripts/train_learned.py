@@ -41,7 +41,8 @@ def main() -> None:
                     help="non-thesis recipes: use the raw -beta * d2 of Eq. 3.5 (ablation)")
     ap.add_argument("--policy-input", choices=POLICY_INPUTS, default=d.policy_input,
                     help="clock recipe: state = (s_t, c_{t+1}); phase = (s_t - c_t, c_{t+1}), the clock's speed "
-                         "hidden; obs = (o_t, s_t, c_{t+1}), the observation beside the pair")
+                         "hidden; obs = (o_t, s_t, c_{t+1}), the observation beside the pair; obs-clock = "
+                         "(o_t, c_{t+1}), no encoding")
     ap.add_argument("--target-angle", type=float, default=d.target_angle, metavar="RAD",
                     help="training only: draw the walk target's direction from U(-RAD, RAD) at each reset, so the "
                          "policy must steer (0 = the stock target straight ahead; evaluation always uses it)")

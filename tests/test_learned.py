@@ -129,7 +129,7 @@ def test_multiseed_training_summarizes_across_seeds(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("policy_input", ["state", "phase", "obs"])
+@pytest.mark.parametrize("policy_input", ["state", "phase", "obs", "obs-clock"])
 def test_clock_recipe_trains_and_its_controller_keeps_a_clock(tmp_path, policy_input):
     from learned.clock import advance, project_to_cycle
 
@@ -151,12 +151,13 @@ def test_clock_recipe_trains_and_its_controller_keeps_a_clock(tmp_path, policy_i
         mu, _ = ctrl.agent.encode(o, torch.tensor([[20.0]]))
         c0 = project_to_cycle(mu.numpy().astype(float), 2.4)
         c1 = torch.as_tensor(advance(c0, np.array([20.0]), 0.0165, cfg.oscillator, 2.4), dtype=torch.float32)
-        first = {"state": [mu], "phase": [mu - torch.as_tensor(c0, dtype=torch.float32)], "obs": [o, mu]}
+        first = {"state": [mu], "phase": [mu - torch.as_tensor(c0, dtype=torch.float32)], "obs": [o, mu],
+                 "obs-clock": [o]}
         want = ctrl.agent.policy(torch.cat(first[policy_input] + [c1], -1))[0].numpy()
     np.testing.assert_allclose(act, np.clip(want, -1, 1), rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("recipe", ["thesis", "clock", "clock-phase", "clock-obs"])
+@pytest.mark.parametrize("recipe", ["thesis", "clock", "clock-phase", "clock-obs", "clock-obs-clock"])
 def test_collect_reuses_encodings_exactly_across_episode_ends(tmp_path, recipe):
     """The rollout encodes each observation once and reuses it; every stored log-prob must equal the one
     recomputed from scratch (encode o_t at its own omega), including the first step of each new episode,
