@@ -77,6 +77,10 @@ def row(name: str) -> list[str] | None:
         cfg = json.load(open(os.path.join(d, "config.json")))
         prov = json.load(open(os.path.join(d, "provenance.json")))
         kind = cfg["variant"].upper() + (f", {cfg['recipe']} recipe" if cfg["variant"] != "mlp" else " (PPO)")
+        if cfg.get("policy_input", "state") != "state":
+            kind += f", policy input {cfg['policy_input']}"
+        if cfg.get("target_angle", 0.0):
+            kind += f", target angle {cfg['target_angle']:g}"
         env, form = cfg["env_id"], cfg["oscillator"] if cfg["variant"] != "mlp" else "—"
         p_omega = _p_omega(cfg) if cfg["variant"] != "mlp" else "—"
         budget = f"{prov['timesteps'] / 1e6:.2f}M steps, seed {cfg['seed']}"
