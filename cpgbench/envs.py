@@ -139,6 +139,8 @@ class LocomotionEnv(gymnasium.Env):
     # ------------------------------------------------------------------ reset
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if self.target_angle > 0.0:
+            self._place_target()
         if not self._cached:
             with _quiet_stdout():  # PyBullet's C code prints "argv[0]=" on every connect
                 obs, _ = self.stock.reset(seed=seed)
@@ -147,8 +149,6 @@ class LocomotionEnv(gymnasium.Env):
         if not self._cached:
             self._cache_ids()
         r = self.stock.robot
-        if self.target_angle > 0.0:
-            obs = self._draw_target(obs)
         self._potential = float(self.stock.potential)
         self._initial_z = r.initial_z
         self._feet = np.zeros(len(self.spec_robot.foot_names), dtype=np.float32)
@@ -166,21 +166,13 @@ class LocomotionEnv(gymnasium.Env):
         }
         return obs, dict(self._info0)
 
-    def _draw_target(self, obs: np.ndarray) -> np.ndarray:
-        """Move the walk target (1 km away) to a direction drawn from U(-target_angle, target_angle) rad, and
-        recompute what depends on it: the observation's angle to the target (entries 1, 2) and the potential."""
-        st, r = self.stock, self.stock.robot
+    def _place_target(self) -> None:
+        """Move the walk target (1 km away) to a direction drawn from U(-target_angle, target_angle) rad, before
+        the stock reset: its own state computation then gives the observation's angle and the potential for it."""
+        st = self.stock
         theta = float(self.np_random.uniform(-self.target_angle, self.target_angle))
-        st.walk_target_x = r.walk_target_x = 1e3 * math.cos(theta)
-        st.walk_target_y = r.walk_target_y = 1e3 * math.sin(theta)
-        bx, by = float(r.body_xyz[0]), float(r.body_xyz[1])
-        dx, dy = st.walk_target_x - bx, st.walk_target_y - by
-        angle = math.atan2(dy, dx) - float(r.body_rpy[2])
-        obs = obs.copy()
-        obs[1], obs[2] = math.sin(angle), math.cos(angle)
-        r.walk_target_dist = math.hypot(dx, dy)
-        st.potential = -r.walk_target_dist / st.scene.dt
-        return obs
+        st.walk_target_x = st.robot.walk_target_x = 1e3 * math.cos(theta)
+        st.walk_target_y = st.robot.walk_target_y = 1e3 * math.sin(theta)
 
     def _cache_ids(self) -> None:
         st, r = self.stock, self.stock.robot

@@ -78,7 +78,7 @@ class Agent(nn.Module):
         self.variant, self.dt, self.form, self.r0 = variant, dt, form, r0
         self.omega_center, self.omega_half = omega_center, omega_half
         self.rep = RepresentationModel(obs_dim, variant == "cvae", hidden) if variant != "mlp" else None
-        pin = obs_dim if self.rep is None else (3 if policy_input == "obs" else 2) * obs_dim  # o_t, s_t, c: obs_dim each
+        pin = obs_dim if self.rep is None else (3 if policy_input == "obs" else 2) * obs_dim  # o, s, c: obs_dim each
         vin = obs_dim if self.rep is None else obs_dim + 1
         self.policy = mlp([pin, hidden, hidden, act_dim], out_gain=0.01)
         self.log_std = nn.Parameter(torch.zeros(act_dim))
