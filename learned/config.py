@@ -74,6 +74,10 @@ class TrainConfig:
     # training only (issue 6): the walk target's direction drawn from U(-target_angle, target_angle) rad at each
     # reset, so the policy must steer; 0 = the stock target straight ahead.  Evaluation always uses the stock one.
     target_angle: float = 0.0
+    # the policy's initial log action std (state-independent); 0 = std 1 (the thesis does not give it).  Issue 6:
+    # with std 1 on actions in [-1, 1] the policy starts mostly noise, and the obs-clock runs that never walked had
+    # settled on standing before a gait appeared; SB3's Bullet benchmarks start at -2
+    init_log_std: float = 0.0
 
     def __post_init__(self):
         robot_spec(self.env_id)
@@ -102,6 +106,8 @@ class TrainConfig:
             raise CpgbenchError(f"warmup fractions must lie in [0, 1], got {self.warmup_start}, {self.warmup_end}")
         if not 0.0 <= self.target_angle <= math.pi:
             raise CpgbenchError(f"target angle must lie in [0, pi] rad, got {self.target_angle}")
+        if not (math.isfinite(self.init_log_std) and -5.0 <= self.init_log_std <= 1.0):
+            raise CpgbenchError(f"initial log std must lie in [-5, 1], got {self.init_log_std}")
         if (self.num_envs * self.n_steps) % self.minibatches:
             raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
         if self.timesteps < self.num_envs * self.n_steps:

@@ -72,7 +72,7 @@ class Agent(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, variant: str, dt: float, form: str, r0: float,
                  omega_center: float, omega_half: float, hidden: int = 256, value_hidden: int = 64,
-                 policy_input: str = "state"):
+                 policy_input: str = "state", init_log_std: float = 0.0):
         super().__init__()
         self.policy_input = policy_input
         self.variant, self.dt, self.form, self.r0 = variant, dt, form, r0
@@ -81,7 +81,7 @@ class Agent(nn.Module):
         pin = obs_dim if self.rep is None else (3 if policy_input == "obs" else 2) * obs_dim  # o, s, c: obs_dim each
         vin = obs_dim if self.rep is None else obs_dim + 1
         self.policy = mlp([pin, hidden, hidden, act_dim], out_gain=0.01)
-        self.log_std = nn.Parameter(torch.zeros(act_dim))
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
         self.value_net = mlp([vin, value_hidden, value_hidden, 1], out_gain=1.0)
 
     def scale_omega(self, omega: torch.Tensor) -> torch.Tensor:

@@ -46,6 +46,8 @@ def main() -> None:
     ap.add_argument("--target-angle", type=float, default=d.target_angle, metavar="RAD",
                     help="training only: draw the walk target's direction from U(-RAD, RAD) at each reset, so the "
                          "policy must steer (0 = the stock target straight ahead; evaluation always uses it)")
+    ap.add_argument("--init-log-std", type=float, default=d.init_log_std, metavar="LOGSTD",
+                    help="the policy's initial log action std (0 = std 1; the thesis does not give it)")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
@@ -62,7 +64,8 @@ def main() -> None:
     over = {"sigma_o": a.sigma_o, "lr": a.lr, "n_steps": a.n_steps,
             "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed,
             "warmup_start": a.warmup[0], "warmup_end": a.warmup[1], "intrinsic_norm": not a.no_intrinsic_norm,
-            "policy_input": a.policy_input, "target_angle": a.target_angle}
+            "policy_input": a.policy_input, "target_angle": a.target_angle,
+            "init_log_std": a.init_log_std}
     if a.omega_range is not None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:

@@ -61,6 +61,25 @@ def test_bad_configs():
     for bad in (-1.0, 3.5, float("nan")):
         with pytest.raises(CpgbenchError, match="target angle"):
             TrainConfig(target_angle=bad)
+    for bad in (-6.0, 2.0, float("nan")):
+        with pytest.raises(CpgbenchError, match="initial log std"):
+            TrainConfig(init_log_std=bad)
+
+
+def test_initial_log_std_sets_the_first_policy_and_only_it():
+    from learned.checkpoint import build_agent
+    torch.manual_seed(0)
+    a = build_agent(TrainConfig(init_log_std=-1.0, recipe="clock", policy_input="obs-clock"))
+    torch.manual_seed(0)
+    b = build_agent(TrainConfig(recipe="clock", policy_input="obs-clock"))
+    torch.testing.assert_close(a.log_std.detach(), torch.full((8,), -1.0))
+    torch.testing.assert_close(b.log_std.detach(), torch.zeros(8))
+    # every other weight is drawn identically: the option changes the initial std and nothing else
+    sa, sb = a.state_dict(), b.state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa if k != "log_std")
+    obs = torch.zeros(1, 28)
+    dist = a.dist_from_input(a.input_from_mu(obs, torch.zeros(1, 28), torch.tensor([10.0]), torch.zeros(1, 28)))
+    torch.testing.assert_close(dist.stddev, torch.full((1, 8), float(np.exp(-1.0))))
 
 
 def test_recipe_defaults_keep_table_4_2_for_the_thesis_recipe():
