@@ -76,7 +76,7 @@ class TrainConfig:
     target_angle: float = 0.0
     # the policy's initial log action std (state-independent); 0 = std 1 (the thesis does not give it).  Issue 6:
     # with std 1 on actions in [-1, 1] the policy starts mostly noise, and the obs-clock runs that never walked had
-    # settled on standing before a gait appeared; SB3's Bullet benchmarks start at -2
+    # settled on standing before a gait appeared; the RL Baselines3 Zoo starts its Bullet envs at -2
     init_log_std: float = 0.0
 
     def __post_init__(self):
