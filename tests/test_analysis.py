@@ -142,3 +142,25 @@ def test_conditioning_swap_feeds_the_encoder_another_omega_and_keeps_the_clock()
     mlp = LearnedController(os.path.join(os.path.dirname(ZOO), "..", "ant-mlp", "checkpoint.pt"))
     with pytest.raises(CpgbenchError, match="clock-recipe representation model"):
         mlp.condition_encoder_on(10.0)
+
+
+def test_peak_and_final_of_a_training_curve(tmp_path):
+    from cpgbench.errors import CpgbenchError
+    from learned.curves import peak_and_final, read_curve
+
+    rows = [("update", "timesteps", "ep_progress", "intrinsic_weight")]
+    prog = ["nan", 10, 50, 200, 600, 500, 100, 80]
+    for i, p in enumerate(prog):
+        rows.append((i + 1, 1000 * (i + 1), p, min(1.0, 0.2 * i)))
+    (tmp_path / "progress.csv").write_text("\n".join(",".join(map(str, r)) for r in rows) + "\n")
+    curve = read_curve(str(tmp_path), "ep_progress")
+    assert [t for t, _, _ in curve] == [2000, 3000, 4000, 5000, 6000, 7000, 8000]  # the nan row skipped
+    r = peak_and_final(curve)
+    assert (r["peak"], r["peak_at"], r["weight_at_peak"], r["final"], r["final_at"]) == (600, 5000, 0.8, 80, 8000)
+    assert r["final_over_peak"] == pytest.approx(80 / 600)
+    r2 = peak_and_final(curve, window=2)  # means of consecutive pairs: (600 + 500) / 2 is the peak, ending at 6000
+    assert (r2["peak"], r2["peak_at"], r2["final"]) == (550, 6000, 90)
+    with pytest.raises(CpgbenchError, match="no column"):
+        read_curve(str(tmp_path), "nope")
+    with pytest.raises(CpgbenchError, match="window"):
+        peak_and_final(curve, window=99)

@@ -93,6 +93,7 @@ def test_report_and_plots(tiny, tmp_path):
      "1 groups for 2 checkpoints"),
     (["train_learned.py", "--warmup", "0.5", "2"], "warmup fractions"),
     (["compare_returns.py", "--runs", "/nope", "--reference", "/nope2"], "no progress.csv in /nope"),
+    (["curve_peaks.py", "--runs", "/nope"], "no progress.csv at /nope"),
     (["summarize_checks.py", "--check", "/nope.json", "--run", "a", "--group", "g", "--out", "/tmp/x"],
      "no check file /nope.json"),
     (["summarize_checks.py", "--check", os.path.join(ROOT, "zoo", "ablation", "check.json"), "--run", "zz",
