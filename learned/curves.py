@@ -23,8 +23,9 @@ def read_curve(path: str, column: str) -> list[tuple[int, float, float]]:
         raise CpgbenchError(f"no progress.csv at {path}")
     with open(path) as f:
         reader = csv.DictReader(f)
-        if column not in (reader.fieldnames or []):
-            raise CpgbenchError(f"{path} has no column {column!r}")
+        for need in ("timesteps", column):
+            if need not in (reader.fieldnames or []):
+                raise CpgbenchError(f"{path} has no column {need!r}")
         rows = [(int(r["timesteps"]), float(r[column]), float(r.get("intrinsic_weight") or "nan")) for r in reader]
     rows = [r for r in rows if math.isfinite(r[1])]
     if not rows:

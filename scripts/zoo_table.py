@@ -81,6 +81,8 @@ def row(name: str) -> list[str] | None:
             kind += f", policy input {cfg['policy_input']}"
         if cfg.get("target_angle", 0.0):
             kind += f", target angle {cfg['target_angle']:g}"
+        if cfg.get("init_log_std", 0.0):
+            kind += f", initial log std {cfg['init_log_std']:g}"
         env, form = cfg["env_id"], cfg["oscillator"] if cfg["variant"] != "mlp" else "—"
         p_omega = _p_omega(cfg) if cfg["variant"] != "mlp" else "—"
         budget = f"{prov['timesteps'] / 1e6:.2f}M steps, seed {cfg['seed']}"

@@ -162,5 +162,8 @@ def test_peak_and_final_of_a_training_curve(tmp_path):
     assert (r2["peak"], r2["peak_at"], r2["final"]) == (550, 6000, 90)
     with pytest.raises(CpgbenchError, match="no column"):
         read_curve(str(tmp_path), "nope")
+    (tmp_path / "other.csv").write_text("step,ep_progress\n1,2\n")
+    with pytest.raises(CpgbenchError, match="no column 'timesteps'"):
+        read_curve(str(tmp_path / "other.csv"), "ep_progress")
     with pytest.raises(CpgbenchError, match="window"):
         peak_and_final(curve, window=99)
