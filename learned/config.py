@@ -78,6 +78,9 @@ class TrainConfig:
     # with std 1 on actions in [-1, 1] the policy starts mostly noise, and the obs-clock runs that never walked had
     # settled on standing before a gait appeared; the RL Baselines3 Zoo starts its Bullet envs at -2
     init_log_std: float = 0.0
+    # decay the learning rate linearly from lr to 0 over the run (CleanRL's PPO default; the thesis gives one
+    # constant rate).  Issue 6: obs-clock runs that learned a gait lost it late in the run, at the full clock weight
+    anneal_lr: bool = False
 
     def __post_init__(self):
         robot_spec(self.env_id)

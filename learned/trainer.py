@@ -38,7 +38,7 @@ from learned.normalize import Normalizer
 from learned.ppo import Rollout, ppo_update
 
 LOG_COLUMNS = ("update", "timesteps", "wall_s", "env_steps_per_s", "collect_s", "update_s", "ep_return",
-               "ep_length", "ep_progress", "intrinsic", "intrinsic_weight", "policy_loss", "value_loss",
+               "ep_length", "ep_progress", "intrinsic", "intrinsic_weight", "lr", "policy_loss", "value_loss",
                "entropy", "neg_elbo", "kl", "recon", "approx_kl", "clip_frac")
 
 
@@ -58,6 +58,14 @@ def intrinsic_weight(cfg: TrainConfig, progress: float) -> float:
     if cfg.recipe == "thesis" or cfg.warmup_end <= cfg.warmup_start:
         return 1.0
     return float(np.clip((progress - cfg.warmup_start) / max(cfg.warmup_end - cfg.warmup_start, 1e-9), 0.0, 1.0))
+
+
+def learning_rate(cfg: TrainConfig, update_i: int, n_updates: int) -> float:
+    """The rate of the update that follows ``update_i`` finished ones: ``cfg.lr``, or with ``anneal_lr``
+    ``cfg.lr * (1 - update_i / n_updates)`` (CleanRL's linear decay: the first update at lr, the last at lr / n)."""
+    if not cfg.anneal_lr:
+        return cfg.lr
+    return cfg.lr * (1.0 - update_i / max(n_updates, 1))
 
 
 def make_optimizer(agent: torch.nn.Module, lr: float) -> torch.optim.Optimizer:
@@ -250,6 +258,9 @@ class Trainer:
                 t1 = time.time()
                 # the update runs while the env workers idle: give it the cores the workers were using
                 torch.set_num_threads(max(1, min(cfg.workers, os.cpu_count() or 1)))
+                lr = learning_rate(cfg, self.update_i, n_updates)
+                for group in self.opt.param_groups:
+                    group["lr"] = lr
                 stats = ppo_update(self.agent, self.opt, ro, cfg, self.gen)
                 torch.set_num_threads(1)
                 t2 = time.time()
@@ -263,7 +274,7 @@ class Trainer:
                        "ep_return": float(np.mean([r for r, _, _ in recent])) if recent else float("nan"),
                        "ep_length": float(np.mean([n for _, n, _ in recent])) if recent else float("nan"),
                        "ep_progress": float(np.mean([p for _, _, p in recent])) if recent else float("nan"),
-                       **extra, **stats}
+                       "lr": lr, **extra, **stats}
                 self._rows.append(row)
                 bar.set_postfix(ret=f"{row['ep_return']:.0f}", sps=f"{row['env_steps_per_s']:.0f}",
                                 intr=f"{extra['intrinsic']:.2f}", elbo=f"{stats['neg_elbo']:.1f}",
@@ -304,7 +315,8 @@ class Trainer:
         if not os.path.exists(path):
             return []
         with open(path) as f:
-            rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+            # a column added since the log was written reads as NaN (written back empty)
+            rows = [{k: float(v) if v != "" else float("nan") for k, v in r.items()} for r in csv.DictReader(f)]
         return [r for r in rows if r["update"] <= self.update_i]
 
     def plot(self) -> None:

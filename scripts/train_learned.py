@@ -48,6 +48,9 @@ def main() -> None:
                          "policy must steer (0 = the stock target straight ahead; evaluation always uses it)")
     ap.add_argument("--init-log-std", type=float, default=d.init_log_std, metavar="LOGSTD",
                     help="the policy's initial log action std (0 = std 1; the thesis does not give it)")
+    ap.add_argument("--anneal-lr", action="store_true",
+                    help="decay the learning rate linearly to 0 over the run (CleanRL's default; the thesis gives "
+                         "one constant rate)")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
@@ -65,7 +68,7 @@ def main() -> None:
             "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed,
             "warmup_start": a.warmup[0], "warmup_end": a.warmup[1], "intrinsic_norm": not a.no_intrinsic_norm,
             "policy_input": a.policy_input, "target_angle": a.target_angle,
-            "init_log_std": a.init_log_std}
+            "init_log_std": a.init_log_std, "anneal_lr": a.anneal_lr}
     if a.omega_range is not None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:

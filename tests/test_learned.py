@@ -105,6 +105,26 @@ def test_intrinsic_weight_ramp_and_its_ablation():
     assert intrinsic_weight(TrainConfig(recipe="thesis"), 0.0) == 1.0
 
 
+def test_learning_rate_is_constant_or_decays_linearly_to_zero():
+    from learned.trainer import learning_rate
+    const, decay = TrainConfig(lr=1e-4), TrainConfig(lr=1e-4, anneal_lr=True)
+    assert [learning_rate(const, i, 4) for i in range(4)] == [1e-4] * 4
+    assert [learning_rate(decay, i, 4) for i in range(4)] == pytest.approx([1e-4, 7.5e-5, 5e-5, 2.5e-5])
+
+
+@pytest.mark.slow
+def test_annealed_learning_rate_reaches_the_optimizer_and_the_log(tmp_path):
+    import csv
+    cfg = TrainConfig(variant="cvae", timesteps=4 * 128, anneal_lr=True, lr=2e-4, **TINY)
+    train(cfg, str(tmp_path), progress=False)
+    with open(tmp_path / "progress.csv") as f:
+        logged = [float(r["lr"]) for r in csv.DictReader(f)]
+    assert logged == pytest.approx([2e-4, 1.5e-4, 1e-4, 5e-5])
+    ckpt = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    assert ckpt["optimizer"]["param_groups"][0]["lr"] == pytest.approx(5e-5)
+    assert ckpt["config"]["anneal_lr"] is True
+
+
 @pytest.mark.slow
 def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluates(tmp_path):
     cfg = TrainConfig(variant="cvae", timesteps=4 * 128, **TINY)
