@@ -83,6 +83,8 @@ def row(name: str) -> list[str] | None:
             kind += f", target angle {cfg['target_angle']:g}"
         if cfg.get("init_log_std", 0.0):
             kind += f", initial log std {cfg['init_log_std']:g}"
+        if cfg.get("anneal_lr", False):
+            kind += f", lr {cfg['lr']:g} annealed to 0"
         env, form = cfg["env_id"], cfg["oscillator"] if cfg["variant"] != "mlp" else "—"
         p_omega = _p_omega(cfg) if cfg["variant"] != "mlp" else "—"
         budget = f"{prov['timesteps'] / 1e6:.2f}M steps, seed {cfg['seed']}"
