@@ -26,7 +26,11 @@ def read_curve(path: str, column: str) -> list[tuple[int, float, float]]:
         for need in ("timesteps", column):
             if need not in (reader.fieldnames or []):
                 raise CpgbenchError(f"{path} has no column {need!r}")
-        rows = [(int(r["timesteps"]), float(r[column]), float(r.get("intrinsic_weight") or "nan")) for r in reader]
+        try:  # an empty cell (a column added after the run began: read back as missing) counts as not a number
+            rows = [(int(float(r["timesteps"])), float(r[column] or "nan"), float(r.get("intrinsic_weight") or "nan"))
+                    for r in reader]
+        except ValueError as exc:
+            raise CpgbenchError(f"{path}: a non-numeric {column!r} or 'timesteps' cell ({exc})") from None
     rows = [r for r in rows if math.isfinite(r[1])]
     if not rows:
         raise CpgbenchError(f"{path} has no finite {column!r} values yet")

@@ -167,3 +167,9 @@ def test_peak_and_final_of_a_training_curve(tmp_path):
         read_curve(str(tmp_path / "other.csv"), "ep_progress")
     with pytest.raises(CpgbenchError, match="window"):
         peak_and_final(curve, window=99)
+    # an empty cell (a column added after the run began, e.g. lr on a resumed log) is skipped like a NaN
+    (tmp_path / "resumed.csv").write_text("timesteps,lr\n1000,\n2000,5e-05\n")
+    assert read_curve(str(tmp_path / "resumed.csv"), "lr") == [(2000, 5e-05, pytest.approx(float("nan"), nan_ok=True))]
+    (tmp_path / "bad.csv").write_text("timesteps,lr\n1000,abc\n")
+    with pytest.raises(CpgbenchError, match="non-numeric 'lr'"):
+        read_curve(str(tmp_path / "bad.csv"), "lr")
