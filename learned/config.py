@@ -81,6 +81,13 @@ class TrainConfig:
     # decay the learning rate linearly from lr to 0 over the run (CleanRL's PPO default; the thesis gives one
     # constant rate).  Issue 6: obs-clock runs that learned a gait lost it late in the run, at the full clock weight
     anneal_lr: bool = False
+    # the clock recipe's lock as a constraint (issue 6): with beta_target > 0, beta is a multiplier adapted after
+    # every update once the ramp has ended, log beta += beta_rate * (e / beta_target - 1), e = the rollout's mean
+    # tracking error ||mu_{t+1} - c_{t+1}||^2 / (n_pairs r0^2), held in [beta / 4, 4 beta] (PID-Lagrangian-style,
+    # Stooke et al. 2020, its integral term).  Why: the runs that passed every bar held e at 0.03-0.05 to the end;
+    # the ones that lost the lock let it climb to 0.13-0.24 at a fixed beta.  0 = a fixed beta (the thesis)
+    beta_target: float = 0.0
+    beta_rate: float = 0.05
 
     def __post_init__(self):
         robot_spec(self.env_id)
@@ -111,6 +118,12 @@ class TrainConfig:
             raise CpgbenchError(f"target angle must lie in [0, pi] rad, got {self.target_angle}")
         if not (math.isfinite(self.init_log_std) and -5.0 <= self.init_log_std <= 1.0):
             raise CpgbenchError(f"initial log std must lie in [-5, 1], got {self.init_log_std}")
+        if not (math.isfinite(self.beta_target) and self.beta_target >= 0.0):
+            raise CpgbenchError(f"beta target must be >= 0 (0 = a fixed beta), got {self.beta_target}")
+        if self.beta_target > 0 and self.recipe != "clock":
+            raise CpgbenchError("an adaptive beta (--beta-target) needs the clock recipe: its error is the clock's")
+        if not (math.isfinite(self.beta_rate) and 0.0 < self.beta_rate <= 1.0):
+            raise CpgbenchError(f"beta rate must lie in (0, 1], got {self.beta_rate}")
         if (self.num_envs * self.n_steps) % self.minibatches:
             raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
         if self.timesteps < self.num_envs * self.n_steps:

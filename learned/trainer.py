@@ -38,8 +38,8 @@ from learned.normalize import Normalizer
 from learned.ppo import Rollout, ppo_update
 
 LOG_COLUMNS = ("update", "timesteps", "wall_s", "env_steps_per_s", "collect_s", "update_s", "ep_return",
-               "ep_length", "ep_progress", "intrinsic", "intrinsic_weight", "lr", "policy_loss", "value_loss",
-               "entropy", "neg_elbo", "kl", "recon", "approx_kl", "clip_frac")
+               "ep_length", "ep_progress", "intrinsic", "intrinsic_weight", "tracking_error", "beta", "lr",
+               "policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl", "clip_frac")
 
 
 def sample_omegas(cfg: TrainConfig, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -68,6 +68,16 @@ def learning_rate(cfg: TrainConfig, update_i: int, n_updates: int) -> float:
     return cfg.lr * (1.0 - update_i / max(n_updates, 1))
 
 
+def adapt_beta(cfg: TrainConfig, beta: float, error: float) -> float:
+    """The next beta of an adaptive run (``cfg.beta_target > 0``): a multiplicative step toward holding the
+    tracking error at the target, ``log beta += beta_rate * (error / target - 1)``, kept in [beta/4, 4 beta]
+    (of the configured beta).  A fixed-beta run, or a non-finite error, leaves it unchanged."""
+    if cfg.beta_target <= 0 or not np.isfinite(error):
+        return beta
+    new = beta * float(np.exp(cfg.beta_rate * (error / cfg.beta_target - 1.0)))
+    return float(np.clip(new, cfg.beta / 4.0, 4.0 * cfg.beta))
+
+
 def make_optimizer(agent: torch.nn.Module, lr: float) -> torch.optim.Optimizer:
     """Adam (eps 1e-5, as SB3), with the fused CPU kernel where this torch has it (one call for all the
     parameters instead of a dozen foreach ops: measured ~15 % of a CVAE minibatch step)."""
@@ -84,6 +94,7 @@ class Trainer:
         spec = robot_spec(cfg.env_id)
         self.obs_dim, self.act_dim = spec.obs_dim, spec.action_dim
         self.update_i, self.timesteps, self.wall = 0, 0, 0.0
+        self.beta = cfg.beta  # adapted after each update when cfg.beta_target > 0 (adapt_beta)
         self.ep_stats: list[tuple[float, int, float]] = []
         torch.set_num_threads(1)  # small networks: threads cost more than they give next to env workers
         torch.manual_seed(cfg.seed)
@@ -105,6 +116,7 @@ class Trainer:
             torch.set_rng_state(ck["torch_rng"])
             self.gen.set_state(ck["gen_rng"])
             self.ep_stats = [tuple(x) for x in ck.get("ep_stats", [])]
+            self.beta = float(ck.get("beta", cfg.beta))
             old = ck.get("provenance", {})
             self.commits = list(old.get("git_commits", [old["git_commit"]] if "git_commit" in old else []))
         os.makedirs(out, exist_ok=True)
@@ -152,7 +164,8 @@ class Trainer:
             buf["clock_next"] = np.zeros((T, N, self.obs_dim))
         n_pairs = self.obs_dim // 2
         w_int = intrinsic_weight(cfg, self.timesteps / cfg.timesteps)
-        intr_sum = 0.0
+        intr_sum, err_sum = 0.0, 0.0
+        beta = self.beta
         nobs = self.nobs
         # encoder mean of the current observation: computed once per step and reused as next step's mu_t
         # (the intrinsic reward's mu_{t+1} is the same encoding wherever no episode ended)
@@ -188,14 +201,16 @@ class Trainer:
                 mu_next, _ = self.agent.encode(torch.as_tensor(target, dtype=torch.float32), w)
                 pred = cn if use_clock else self.agent.predict(mu, w)
                 d2 = ((mu_next - pred) ** 2).sum(-1).numpy()
+                if use_clock:
+                    err_sum += float(d2.mean()) / (n_pairs * cfg.r0**2)
                 if cfg.recipe == "thesis":
-                    r_i = -cfg.beta * d2
+                    r_i = -beta * d2
                 elif not cfg.intrinsic_norm:
-                    r_i = -cfg.beta * w_int * d2
+                    r_i = -beta * w_int * d2
                 elif use_clock:
-                    r_i = -cfg.beta * w_int * d2 / (n_pairs * cfg.r0**2)
+                    r_i = -beta * w_int * d2 / (n_pairs * cfg.r0**2)
                 else:
-                    r_i = -cfg.beta * w_int * d2 / static_floor(cfg, self.omega, n_pairs, self.dt)
+                    r_i = -beta * w_int * d2 / static_floor(cfg, self.omega, n_pairs, self.dt)
                 reward = reward + r_i
                 intr_sum += float(r_i.mean())
             final_v = np.zeros(N)
@@ -241,7 +256,8 @@ class Trainer:
         ro = Rollout(buf["obs"], buf["prev_obs"], buf["has_prev"] if not use_clock else np.ones((T, N)),
                      buf["omega"], buf["actions"], buf["logp"], buf["values"], adv, ret,
                      buf.get("clock"), buf.get("clock_next"))
-        return ro, {"intrinsic": intr_sum / T, "intrinsic_weight": w_int}
+        err = err_sum / T if use_clock and self.agent.rep is not None and cfg.beta > 0 else float("nan")
+        return ro, {"intrinsic": intr_sum / T, "intrinsic_weight": w_int, "tracking_error": err, "beta": beta}
 
     # ------------------------------------------------------------------ loop
     def train(self) -> dict:
@@ -263,6 +279,8 @@ class Trainer:
                     group["lr"] = lr
                 stats = ppo_update(self.agent, self.opt, ro, cfg, self.gen)
                 torch.set_num_threads(1)
+                if extra["intrinsic_weight"] >= 1.0:  # the lock is held as a constraint once the ramp is over
+                    self.beta = adapt_beta(cfg, self.beta, extra["tracking_error"])
                 t2 = time.time()
                 self.update_i += 1
                 self.timesteps += cfg.num_envs * cfg.n_steps
@@ -298,7 +316,7 @@ class Trainer:
             "model": self.agent.state_dict(), "optimizer": self.opt.state_dict(), "normalizer": self.norm.state(),
             "config": self.cfg.to_dict(), "update": self.update_i, "timesteps": self.timesteps,
             "wall_s": self.wall, "torch_rng": torch.get_rng_state(), "gen_rng": self.gen.get_state(),
-            "ep_stats": [list(x) for x in self.ep_stats[-100:]], "provenance": prov,
+            "ep_stats": [list(x) for x in self.ep_stats[-100:]], "beta": self.beta, "provenance": prov,
         })
         self._write_log()
 

@@ -51,6 +51,11 @@ def main() -> None:
     ap.add_argument("--anneal-lr", action="store_true",
                     help="decay the learning rate linearly to 0 over the run (CleanRL's default; the thesis gives "
                          "one constant rate)")
+    ap.add_argument("--beta-target", type=float, default=d.beta_target, metavar="ERR",
+                    help="clock recipe: adapt beta after each update (once the ramp is over) to hold the mean "
+                         "tracking error ||s_t+1 - c_t+1||^2 / (n_pairs r0^2) at ERR (0 = a fixed beta)")
+    ap.add_argument("--beta-rate", type=float, default=d.beta_rate,
+                    help="with --beta-target: log beta += RATE * (error / ERR - 1) per update")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
@@ -68,7 +73,8 @@ def main() -> None:
             "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed,
             "warmup_start": a.warmup[0], "warmup_end": a.warmup[1], "intrinsic_norm": not a.no_intrinsic_norm,
             "policy_input": a.policy_input, "target_angle": a.target_angle,
-            "init_log_std": a.init_log_std, "anneal_lr": a.anneal_lr}
+            "init_log_std": a.init_log_std, "anneal_lr": a.anneal_lr,
+            "beta_target": a.beta_target, "beta_rate": a.beta_rate}
     if a.omega_range is not None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:

@@ -85,6 +85,8 @@ def row(name: str) -> list[str] | None:
             kind += f", initial log std {cfg['init_log_std']:g}"
         if cfg.get("anneal_lr", False):
             kind += f", lr {cfg['lr']:g} annealed to 0"
+        if cfg.get("beta_target", 0.0):
+            kind += f", beta adapted to tracking error {cfg['beta_target']:g}"
         env, form = cfg["env_id"], cfg["oscillator"] if cfg["variant"] != "mlp" else "—"
         p_omega = _p_omega(cfg) if cfg["variant"] != "mlp" else "—"
         budget = f"{prov['timesteps'] / 1e6:.2f}M steps, seed {cfg['seed']}"

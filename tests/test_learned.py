@@ -112,6 +112,54 @@ def test_learning_rate_is_constant_or_decays_linearly_to_zero():
     assert [learning_rate(decay, i, 4) for i in range(4)] == pytest.approx([1e-4, 7.5e-5, 5e-5, 2.5e-5])
 
 
+def test_adaptive_beta_steps_toward_the_target_and_stays_in_bounds():
+    from learned.trainer import adapt_beta
+    fixed = TrainConfig(recipe="clock", beta=1.0)
+    assert adapt_beta(fixed, 1.0, 0.5) == 1.0  # beta_target 0: a fixed beta
+    cfg = TrainConfig(recipe="clock", beta=1.0, beta_target=0.05, beta_rate=0.1)
+    assert adapt_beta(cfg, 1.0, 0.05) == pytest.approx(1.0)  # on target: unchanged
+    assert adapt_beta(cfg, 1.0, 0.15) == pytest.approx(np.exp(0.2))  # 3x the target: log beta += 0.1 * 2
+    assert adapt_beta(cfg, 1.0, 0.0) == pytest.approx(np.exp(-0.1))  # no error: log beta -= rate
+    assert adapt_beta(cfg, 3.9, 10.0) == 4.0 and adapt_beta(cfg, 0.26, 0.0) == 0.25  # [beta / 4, 4 beta]
+    assert adapt_beta(cfg, 1.3, float("nan")) == 1.3
+    with pytest.raises(CpgbenchError, match="needs the clock recipe"):
+        TrainConfig(recipe="warmup-floor", beta_target=0.05)
+    with pytest.raises(CpgbenchError, match="beta target must be >= 0"):
+        TrainConfig(recipe="clock", beta_target=-1.0)
+    with pytest.raises(CpgbenchError, match="beta rate"):
+        TrainConfig(recipe="clock", beta_target=0.05, beta_rate=0.0)
+
+
+@pytest.mark.slow
+def test_adaptive_beta_is_logged_used_checkpointed_and_resumed(tmp_path):
+    import csv
+    from dataclasses import replace
+
+    from learned.trainer import adapt_beta
+    # no ramp, so beta adapts from the first update
+    cfg = TrainConfig(variant="cvae", recipe="clock", oscillator="angular", beta=1.0, beta_target=0.05,
+                      beta_rate=0.02, warmup_start=0.0, warmup_end=0.0, timesteps=4 * 128, **TINY)
+    train(cfg, str(tmp_path / "full"), progress=False)
+    with open(tmp_path / "full" / "progress.csv") as f:
+        rows = list(csv.DictReader(f))
+    betas = [float(r["beta"]) for r in rows]
+    errors = [float(r["tracking_error"]) for r in rows]
+    intr = [float(r["intrinsic"]) for r in rows]
+    assert betas[0] == 1.0 and all(e > 0 for e in errors)
+    # each update's beta is the previous one adapted to that rollout's error
+    assert betas[1:] == pytest.approx([adapt_beta(cfg, b, e) for b, e in zip(betas, errors)][:-1], rel=1e-9)
+    assert len(set(betas)) == len(betas)
+    # the intrinsic reward paid is -beta * error (no ramp): the adapted beta is the one used
+    assert intr == pytest.approx([-b * e for b, e in zip(betas, errors)], rel=1e-6)
+    ck = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=True)
+    assert ck["beta"] == pytest.approx(adapt_beta(cfg, betas[-1], errors[-1])) and ck["config"]["beta_target"] == 0.05
+    # stopped after 2 updates and resumed: the same betas
+    train(replace(cfg, timesteps=2 * 128), str(tmp_path / "half"), progress=False)
+    train(cfg, str(tmp_path / "half"), resume=True, progress=False)
+    with open(tmp_path / "half" / "progress.csv") as f:
+        assert [float(r["beta"]) for r in csv.DictReader(f)] == pytest.approx(betas)
+
+
 @pytest.mark.slow
 def test_annealed_learning_rate_reaches_the_optimizer_and_the_log(tmp_path):
     import csv
