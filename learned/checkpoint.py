@@ -56,11 +56,12 @@ def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | 
 
 
 def export_checkpoint(src: str, dst: str) -> dict:
-    """A shippable copy of a checkpoint: weights, normalization statistics, config, counters and provenance,
-    without the optimizer and RNG states (a zoo policy is for evaluation, not for resuming)."""
+    """A shippable copy of a checkpoint: weights, normalization statistics, config, counters, provenance and the
+    last beta of an adaptive-beta run, without the optimizer and RNG states (a zoo policy is for evaluation, not
+    for resuming)."""
     ck = load_checkpoint(src)
     keep = {k: v for k, v in ck.items() if k in ("model", "normalizer", "config", "update", "timesteps", "wall_s",
-                                                 "ep_stats", "provenance")}
+                                                 "ep_stats", "beta", "provenance")}
     keep["exported_from"] = os.path.abspath(src)
     save_checkpoint(dst, keep)
     return keep

@@ -84,8 +84,9 @@ class TrainConfig:
     # the clock recipe's lock as a constraint (issue 6): with beta_target > 0, beta is a multiplier adapted after
     # every update once the ramp has ended, log beta += beta_rate * (e / beta_target - 1), e = the rollout's mean
     # tracking error ||mu_{t+1} - c_{t+1}||^2 / (n_pairs r0^2), held in [beta / 4, 4 beta] (PID-Lagrangian-style,
-    # Stooke et al. 2020, its integral term).  Why: the runs that passed every bar held e at 0.03-0.05 to the end;
-    # the ones that lost the lock let it climb to 0.13-0.24 at a fixed beta.  0 = a fixed beta (the thesis)
+    # Stooke et al. 2020, its integral term).  Why: at a fixed beta the two runs that passed every bar held e at
+    # 0.02-0.06 after the ramp (the obs-clock one until 1.13M steps, then up to 0.24 as its walking fell); the
+    # annealed-rate runs that walk with one gait ran at 0.07-0.68 (README).  0 = a fixed beta (the thesis)
     beta_target: float = 0.0
     beta_rate: float = 0.05
 

@@ -153,6 +153,11 @@ def test_adaptive_beta_is_logged_used_checkpointed_and_resumed(tmp_path):
     assert intr == pytest.approx([-b * e for b, e in zip(betas, errors)], rel=1e-6)
     ck = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=True)
     assert ck["beta"] == pytest.approx(adapt_beta(cfg, betas[-1], errors[-1])) and ck["config"]["beta_target"] == 0.05
+    # a zoo copy keeps the adapted beta (provenance) and drops what only resuming needs
+    from learned.checkpoint import export_checkpoint
+    shipped = export_checkpoint(str(tmp_path / "full" / "checkpoint.pt"), str(tmp_path / "ship.pt"))
+    assert shipped["beta"] == ck["beta"] and "optimizer" not in shipped
+    assert torch.load(tmp_path / "ship.pt", weights_only=True)["beta"] == ck["beta"]
     # stopped after 2 updates and resumed: the same betas
     train(replace(cfg, timesteps=2 * 128), str(tmp_path / "half"), progress=False)
     train(cfg, str(tmp_path / "half"), resume=True, progress=False)
