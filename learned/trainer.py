@@ -201,14 +201,15 @@ class Trainer:
                 mu_next, _ = self.agent.encode(torch.as_tensor(target, dtype=torch.float32), w)
                 pred = cn if use_clock else self.agent.predict(mu, w)
                 d2 = ((mu_next - pred) ** 2).sum(-1).numpy()
-                if use_clock:
-                    err_sum += float(d2.mean()) / (n_pairs * cfg.r0**2)
+                if use_clock:  # the tracking error: the clock recipe's normalized term, logged and adapted on
+                    err = d2 / (n_pairs * cfg.r0**2)
+                    err_sum += float(err.mean())
                 if cfg.recipe == "thesis":
                     r_i = -beta * d2
                 elif not cfg.intrinsic_norm:
                     r_i = -beta * w_int * d2
                 elif use_clock:
-                    r_i = -beta * w_int * d2 / (n_pairs * cfg.r0**2)
+                    r_i = -beta * w_int * err
                 else:
                     r_i = -beta * w_int * d2 / static_floor(cfg, self.omega, n_pairs, self.dt)
                 reward = reward + r_i
@@ -256,8 +257,9 @@ class Trainer:
         ro = Rollout(buf["obs"], buf["prev_obs"], buf["has_prev"] if not use_clock else np.ones((T, N)),
                      buf["omega"], buf["actions"], buf["logp"], buf["values"], adv, ret,
                      buf.get("clock"), buf.get("clock_next"))
-        err = err_sum / T if use_clock and self.agent.rep is not None and cfg.beta > 0 else float("nan")
-        return ro, {"intrinsic": intr_sum / T, "intrinsic_weight": w_int, "tracking_error": err, "beta": beta}
+        tracked = use_clock and self.agent.rep is not None and cfg.beta > 0
+        return ro, {"intrinsic": intr_sum / T, "intrinsic_weight": w_int,
+                    "tracking_error": err_sum / T if tracked else float("nan"), "beta": beta}
 
     # ------------------------------------------------------------------ loop
     def train(self) -> dict:
