@@ -335,8 +335,8 @@ class Trainer:
         if not os.path.exists(path):
             return []
         with open(path) as f:
-            # a column added since the log was written reads as NaN (written back empty)
-            rows = [{k: float(v) if v != "" else float("nan") for k, v in r.items()} for r in csv.DictReader(f)]
+            # a column added since the log was written reads as NaN (written back empty); counters stay ints
+            rows = [{k: _cell(v) for k, v in r.items()} for r in csv.DictReader(f)]
         return [r for r in rows if r["update"] <= self.update_i]
 
     def plot(self) -> None:
@@ -365,6 +365,16 @@ class Trainer:
         fig.savefig(path + ".tmp.png", dpi=100)
         plt.close(fig)
         os.replace(path + ".tmp.png", path)
+
+
+def _cell(v: str) -> float | int:
+    """A progress.csv cell read back for rewriting: ints as ints (update, timesteps), the rest as floats."""
+    if v == "":
+        return float("nan")
+    try:
+        return int(v)
+    except ValueError:
+        return float(v)
 
 
 def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True) -> dict:

@@ -1,3 +1,5 @@
+import csv
+
 import numpy as np
 import pytest
 import torch
@@ -193,6 +195,12 @@ def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluat
     for k in a["model"]:
         torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
     assert a["timesteps"] == b["timesteps"] == 512
+    # the resumed log is the uninterrupted one, rows written before the resume included (ints stay ints)
+    timing = {"wall_s", "env_steps_per_s", "collect_s", "update_s"}
+    ra, rb = (list(csv.DictReader(open(d / "progress.csv"))) for d in (full, half))
+    assert [r["update"] for r in rb] == ["1", "2", "3", "4"]
+    assert [{k: v for k, v in r.items() if k not in timing} for r in ra] == \
+        [{k: v for k, v in r.items() if k not in timing} for r in rb]
     # provenance names the code that ran: the commit at start, once per resumed segment that ran other code
     pa, pb = a["provenance"], b["provenance"]
     assert pa["git_commits"] == [pa["git_commit"]] and pb["git_commits"] == [pb["git_commit"]]
