@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError
+from cpgbench.evaluator import read_csv
 from cpgbench.io import git_commit, provenance
 from cpgbench.vector import BatchVectorEnv
 from learned.checkpoint import build_agent, load_checkpoint, save_checkpoint
@@ -334,9 +335,9 @@ class Trainer:
         path = os.path.join(self.out, "progress.csv")
         if not os.path.exists(path):
             return []
-        with open(path) as f:
-            # a column added since the log was written reads as NaN (written back empty); counters stay ints
-            rows = [{k: _cell(v) for k, v in r.items()} for r in csv.DictReader(f)]
+        # numbers parsed as the evaluator's CSVs are (counters stay ints); a column added since the log was
+        # written reads as NaN (written back empty)
+        rows = [{k: float("nan") if v == "" else v for k, v in r.items()} for r in read_csv(path)]
         return [r for r in rows if r["update"] <= self.update_i]
 
     def plot(self) -> None:
@@ -365,16 +366,6 @@ class Trainer:
         fig.savefig(path + ".tmp.png", dpi=100)
         plt.close(fig)
         os.replace(path + ".tmp.png", path)
-
-
-def _cell(v: str) -> float | int:
-    """A progress.csv cell read back for rewriting: ints as ints (update, timesteps), the rest as floats."""
-    if v == "":
-        return float("nan")
-    try:
-        return int(v)
-    except ValueError:
-        return float(v)
 
 
 def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True) -> dict:
