@@ -89,6 +89,13 @@ class TrainConfig:
     # annealed-rate runs that walk with one gait ran at 0.07-0.68 (README).  0 = a fixed beta (the thesis)
     beta_target: float = 0.0
     beta_rate: float = 0.05
+    # the CVAE policy's encoding conditioned on a jittered omega (issue 6): in training, the s_t the policy is
+    # given is q(s | o_t, omega + u), u ~ U(-J, J) drawn once per episode, while the clock, the intrinsic reward,
+    # the ELBO and the value keep the episode's omega; evaluation conditions on the episode's omega (u = 0).  Why:
+    # with a 2-value p(omega) the encoder is conditioned on 10 and 25 only, so at an untrained omega the policy's
+    # s_t is an input it never saw (the CVAE seeds fail between their trained omegas, 2 of 10 untrained cells pass,
+    # 8 of 10 trained; the VAE, whose encoder ignores omega, does as well between them as at them).  0 = off
+    policy_omega_jitter: float = 0.0
 
     def __post_init__(self):
         robot_spec(self.env_id)
@@ -125,6 +132,12 @@ class TrainConfig:
             raise CpgbenchError("an adaptive beta (--beta-target) needs the clock recipe: its error is the clock's")
         if not (math.isfinite(self.beta_rate) and 0.0 < self.beta_rate <= 1.0):
             raise CpgbenchError(f"beta rate must lie in (0, 1], got {self.beta_rate}")
+        if not (math.isfinite(self.policy_omega_jitter) and 0.0 <= self.policy_omega_jitter <= 20.0):
+            raise CpgbenchError(f"policy omega jitter must lie in [0, 20], got {self.policy_omega_jitter}")
+        if self.policy_omega_jitter > 0 and (self.variant != "cvae" or self.recipe != "clock"
+                                             or self.policy_input == "obs-clock"):
+            raise CpgbenchError("a policy omega jitter needs the CVAE, the clock recipe and an encoding in the "
+                                "policy's input (not obs-clock)")
         if (self.num_envs * self.n_steps) % self.minibatches:
             raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
         if self.timesteps < self.num_envs * self.n_steps:

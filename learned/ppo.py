@@ -26,6 +26,7 @@ class Rollout:
     returns: np.ndarray
     clock: np.ndarray | None = None  # the clock recipe: c_t (KL prior mean) and c_{t+1} (policy input)
     clock_next: np.ndarray | None = None
+    policy_omega: np.ndarray | None = None  # cfg.policy_omega_jitter > 0: the omega the policy's encoding is given
 
     def flat(self) -> dict[str, torch.Tensor]:
         def f(x):
@@ -57,7 +58,10 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
             elif agent.rep is not None:  # one encoder pass for o_t and o_{t-1}, shared by the policy and the ELBO
                 enc_mu, enc_logstd = agent.encode(torch.cat([obs, b["prev_obs"][idx]]), torch.cat([w, w]))
                 mu, mu_prev, logstd = enc_mu[:mb], enc_mu[mb:], enc_logstd[:mb]
-            dist = agent.dist_from_mu(obs, mu, w, b["clock_next"][idx] if clock else None,
+            mu_pi = mu  # the policy's s_t: the ELBO's encoding, or one conditioned on the jittered omega
+            if agent.rep is not None and "policy_omega" in b:
+                mu_pi = agent.encode(obs, b["policy_omega"][idx])[0]
+            dist = agent.dist_from_mu(obs, mu_pi, w, b["clock_next"][idx] if clock else None,
                                       b["clock"][idx] if clock else None)
             logp = dist.log_prob(b["actions"][idx]).sum(-1)
             ratio = (logp - b["logp"][idx]).exp()

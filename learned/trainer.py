@@ -136,6 +136,9 @@ class Trainer:
                                  options={"rebuild": self.update_i > 0})
         self.nobs = self.norm.obs(obs, update=True)
         self.omega = sample_omegas(self.cfg, self.rng, self.cfg.num_envs)
+        # its own stream, so that the omegas drawn stay those of the same seed without a jitter
+        self.jitter_rng = np.random.default_rng([seg_seed, 1])
+        self.jitter = self._draw_jitter(self.cfg.num_envs)
         self.has_prev = np.zeros(self.cfg.num_envs)
         self.prev_nobs = np.zeros((self.cfg.num_envs, self.obs_dim))
         self.norm.returns[:] = 0.0
@@ -143,6 +146,10 @@ class Trainer:
         self.ep_prog = np.zeros(self.cfg.num_envs)
         self.ep_len = np.zeros(self.cfg.num_envs, dtype=int)
         self.clock = self._clock_start(self.nobs, self.omega) if self.cfg.recipe == "clock" else None
+
+    def _draw_jitter(self, n: int) -> np.ndarray:
+        j = self.cfg.policy_omega_jitter
+        return self.jitter_rng.uniform(-j, j, n) if j > 0 else np.zeros(n)
 
     def _clock_start(self, nobs: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """The clock recipe's c_0: each pair of the first encoding, moved onto the limit cycle."""
@@ -163,6 +170,9 @@ class Trainer:
         if use_clock:
             buf["clock"] = np.zeros((T, N, self.obs_dim))
             buf["clock_next"] = np.zeros((T, N, self.obs_dim))
+        jittered = cfg.policy_omega_jitter > 0
+        if jittered:
+            buf["policy_omega"] = np.zeros((T, N, 1))
         n_pairs = self.obs_dim // 2
         w_int = intrinsic_weight(cfg, self.timesteps / cfg.timesteps)
         intr_sum, err_sum = 0.0, 0.0
@@ -182,7 +192,12 @@ class Trainer:
             c = None if clock_next is None else torch.as_tensor(self.clock, dtype=torch.float32)
             if self.agent.rep is not None and mu is None:
                 mu, _ = self.agent.encode(o, w)
-            dist = self.agent.dist_from_mu(o, mu, w, cn, c)
+            mu_pi = mu
+            if jittered:
+                w_pi = torch.as_tensor((self.omega + self.jitter)[:, None], dtype=torch.float32)
+                mu_pi = self.agent.encode(o, w_pi)[0]
+                buf["policy_omega"][t] = w_pi.numpy()
+            dist = self.agent.dist_from_mu(o, mu_pi, w, cn, c)
             a = dist.sample()
             logp = dist.log_prob(a).sum(-1)
             v = self.agent.value(o, w)
@@ -235,6 +250,7 @@ class Trainer:
             self.has_prev = np.where(done, 0.0, 1.0)
             if done.any():
                 self.omega[done] = sample_omegas(cfg, self.rng, int(done.sum()))
+                self.jitter[done] = self._draw_jitter(int(done.sum()))
             mu_new = None
             if self.agent.rep is not None and done.any():  # new episodes: new observation and new omega
                 mu_new, _ = self.agent.encode(torch.as_tensor(nobs_next[done], dtype=torch.float32),
@@ -257,7 +273,7 @@ class Trainer:
                                buf["final_values"], cfg.gamma, cfg.gae_lambda)
         ro = Rollout(buf["obs"], buf["prev_obs"], buf["has_prev"] if not use_clock else np.ones((T, N)),
                      buf["omega"], buf["actions"], buf["logp"], buf["values"], adv, ret,
-                     buf.get("clock"), buf.get("clock_next"))
+                     buf.get("clock"), buf.get("clock_next"), buf.get("policy_omega"))
         tracked = use_clock and self.agent.rep is not None and cfg.beta > 0
         return ro, {"intrinsic": intr_sum / T, "intrinsic_weight": w_int,
                     "tracking_error": err_sum / T if tracked else float("nan"), "beta": beta}

@@ -56,6 +56,9 @@ def main() -> None:
                          "tracking error ||s_t+1 - c_t+1||^2 / (n_pairs r0^2) at ERR (0 = a fixed beta)")
     ap.add_argument("--beta-rate", type=float, default=d.beta_rate,
                     help="with --beta-target: log beta += RATE * (error / ERR - 1) per update")
+    ap.add_argument("--policy-omega-jitter", type=float, default=d.policy_omega_jitter, metavar="J",
+                    help="CVAE, clock recipe: in training, condition the encoding the policy is given on omega + "
+                         "U(-J, J), drawn per episode (the clock, rewards and ELBO keep omega; 0 = off)")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
@@ -74,7 +77,8 @@ def main() -> None:
             "warmup_start": a.warmup[0], "warmup_end": a.warmup[1], "intrinsic_norm": not a.no_intrinsic_norm,
             "policy_input": a.policy_input, "target_angle": a.target_angle,
             "init_log_std": a.init_log_std, "anneal_lr": a.anneal_lr,
-            "beta_target": a.beta_target, "beta_rate": a.beta_rate}
+            "beta_target": a.beta_target, "beta_rate": a.beta_rate,
+            "policy_omega_jitter": a.policy_omega_jitter}
     if a.omega_range is not None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:

@@ -287,6 +287,54 @@ def test_collect_reuses_encodings_exactly_across_episode_ends(tmp_path, recipe):
                                                                      cfg.r0), rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow
+def test_policy_omega_jitter_conditions_only_the_policys_encoding(tmp_path):
+    """With a policy omega jitter the policy is given q(s | o_t, omega + u), u drawn once per episode within
+    [-J, J]; the stored log-probs are those of that input (not of the episode's omega), the episode's omegas are
+    those drawn without a jitter, and the PPO update runs on it."""
+    from cpgbench.vector import BatchVectorEnv
+    from learned.ppo import ppo_update
+    from learned.trainer import Trainer
+
+    def rollout(jitter, sub):
+        cfg = TrainConfig(variant="cvae", recipe="clock", beta=1.0, timesteps=270, oscillator="thesis", num_envs=3,
+                          n_steps=90, minibatches=2, epochs=1, workers=0, policy_omega_jitter=jitter)
+        tr = Trainer(cfg, str(tmp_path / sub), progress=False)
+        tr.envs.close()
+        tr.envs = BatchVectorEnv(cfg.env_id, cfg.num_envs, workers=0, max_episode_steps=25)
+        tr._start_segment()
+        ro, _ = tr.collect()
+        tr.envs.close()
+        return tr, ro
+
+    tr, ro = rollout(7.5, "j")
+    _, plain = rollout(0.0, "p")
+    np.testing.assert_array_equal(ro.omega, plain.omega)
+    assert plain.policy_omega is None
+    u = (ro.policy_omega - ro.omega)[..., 0]
+    assert np.all(np.abs(u) <= 7.5) and np.ptp(u[:25], axis=0).max() < 1e-5  # one draw per episode ...
+    assert np.abs(u[25:50] - u[:25].mean(0)).min() > 1e-6  # ... and a fresh one at the next
+    b = ro.flat()
+    with torch.no_grad():
+        mu_pi = tr.agent.encode(b["obs"], b["policy_omega"])[0]
+        mu = tr.agent.encode(b["obs"], b["omega"])[0]
+        for m, same in ((mu_pi, True), (mu, False)):
+            logp = tr.agent.dist_from_mu(b["obs"], m, b["omega"], b["clock_next"], b["clock"]).log_prob(
+                b["actions"]).sum(-1)
+            assert torch.allclose(logp, b["logp"], rtol=1e-5, atol=1e-5) == same
+    seen, encode = [], tr.agent.encode  # the update encodes at the jittered omegas too
+    tr.agent.encode = lambda o, w: (seen.append(w.clone()), encode(o, w))[1]
+    stats = ppo_update(tr.agent, tr.opt, ro, tr.cfg, tr.gen)
+    assert np.isfinite(stats["policy_loss"])
+    jittered = [w for w in seen if not torch.isin(w, b["omega"].unique()).all()]
+    assert len(jittered) == tr.cfg.minibatches and torch.isin(torch.cat(jittered), b["policy_omega"]).all()
+    for bad in (dict(variant="vae"), dict(policy_input="obs-clock"), dict(recipe="warmup-floor")):
+        with pytest.raises(CpgbenchError, match="policy omega jitter needs the CVAE"):
+            TrainConfig(**{"variant": "cvae", "recipe": "clock", "policy_omega_jitter": 5.0, **bad})
+    with pytest.raises(CpgbenchError, match="must lie in"):
+        TrainConfig(variant="cvae", recipe="clock", policy_omega_jitter=-1.0)
+
+
 def test_phase_policy_input_hides_the_clock_speed():
     """policy_input="phase" feeds (s_t - c_t, c_{t+1}): for the same encoded deviation and the same next clock
     phase, two omegas give the same input (the state input (s_t, c_{t+1}) tells them apart)."""
