@@ -136,7 +136,7 @@ class Trainer:
                                  options={"rebuild": self.update_i > 0})
         self.nobs = self.norm.obs(obs, update=True)
         self.omega = sample_omegas(self.cfg, self.rng, self.cfg.num_envs)
-        # its own stream, so that the omegas drawn stay those of the same seed without a jitter
+        # its own stream, so that the sequence of omega draws stays the same seed's without a jitter
         self.jitter_rng = np.random.default_rng([seg_seed, 1])
         self.jitter = self._draw_jitter(self.cfg.num_envs)
         self.has_prev = np.zeros(self.cfg.num_envs)
