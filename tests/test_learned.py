@@ -257,24 +257,31 @@ def test_clock_recipe_trains_and_its_controller_keeps_a_clock(tmp_path, policy_i
     np.testing.assert_allclose(act, np.clip(want, -1, 1), rtol=1e-5, atol=1e-6)
 
 
-@pytest.mark.parametrize("recipe", ["thesis", "clock", "clock-phase", "clock-obs", "clock-obs-clock"])
-def test_collect_reuses_encodings_exactly_across_episode_ends(tmp_path, recipe):
-    """The rollout encodes each observation once and reuses it; every stored log-prob must equal the one
-    recomputed from scratch (encode o_t at its own omega), including the first step of each new episode,
-    where the observation and omega change (a short time limit forces several ends per rollout)."""
+def _short_episodes_rollout(cfg: TrainConfig, out: str):
+    """One rollout of a fresh trainer whose episodes are cut at 25 steps, so that several end within it."""
     from cpgbench.vector import BatchVectorEnv
-    from learned.clock import project_to_cycle
     from learned.trainer import Trainer
 
-    recipe, _, inp = recipe.partition("-")
-    cfg = TrainConfig(variant="cvae", recipe=recipe, beta=1.0, timesteps=270, oscillator="angular",
-                      num_envs=3, n_steps=90, minibatches=2, epochs=1, workers=0, policy_input=inp or "state")
-    tr = Trainer(cfg, str(tmp_path), progress=False)
+    tr = Trainer(cfg, out, progress=False)
     tr.envs.close()
     tr.envs = BatchVectorEnv(cfg.env_id, cfg.num_envs, workers=0, max_episode_steps=25)
     tr._start_segment()
     ro, _ = tr.collect()
     tr.envs.close()
+    return tr, ro
+
+
+@pytest.mark.parametrize("recipe", ["thesis", "clock", "clock-phase", "clock-obs", "clock-obs-clock"])
+def test_collect_reuses_encodings_exactly_across_episode_ends(tmp_path, recipe):
+    """The rollout encodes each observation once and reuses it; every stored log-prob must equal the one
+    recomputed from scratch (encode o_t at its own omega), including the first step of each new episode,
+    where the observation and omega change (a short time limit forces several ends per rollout)."""
+    from learned.clock import project_to_cycle
+
+    recipe, _, inp = recipe.partition("-")
+    cfg = TrainConfig(variant="cvae", recipe=recipe, beta=1.0, timesteps=270, oscillator="angular",
+                      num_envs=3, n_steps=90, minibatches=2, epochs=1, workers=0, policy_input=inp or "state")
+    tr, ro = _short_episodes_rollout(cfg, str(tmp_path))
     b = ro.flat()
     with torch.no_grad():
         cn, c = (b["clock_next"], b["clock"]) if recipe == "clock" else (None, None)
@@ -292,20 +299,12 @@ def test_policy_omega_jitter_conditions_only_the_policys_encoding(tmp_path):
     """With a policy omega jitter the policy is given q(s | o_t, omega + u), u drawn once per episode within
     [-J, J]; the stored log-probs are those of that input (not of the episode's omega), the episode's omegas are
     those drawn without a jitter, and the PPO update runs on it."""
-    from cpgbench.vector import BatchVectorEnv
     from learned.ppo import ppo_update
-    from learned.trainer import Trainer
 
     def rollout(jitter, sub):
         cfg = TrainConfig(variant="cvae", recipe="clock", beta=1.0, timesteps=270, oscillator="thesis", num_envs=3,
                           n_steps=90, minibatches=2, epochs=1, workers=0, policy_omega_jitter=jitter)
-        tr = Trainer(cfg, str(tmp_path / sub), progress=False)
-        tr.envs.close()
-        tr.envs = BatchVectorEnv(cfg.env_id, cfg.num_envs, workers=0, max_episode_steps=25)
-        tr._start_segment()
-        ro, _ = tr.collect()
-        tr.envs.close()
-        return tr, ro
+        return _short_episodes_rollout(cfg, str(tmp_path / sub))
 
     tr, ro = rollout(7.5, "j")
     _, plain = rollout(0.0, "p")
