@@ -96,6 +96,13 @@ class TrainConfig:
     # s_t is an input it never saw (the CVAE seeds fail between their trained omegas, 2 of 10 untrained cells pass,
     # 8 of 10 trained; the VAE, whose encoder ignores omega, does as well between them as at them).  0 = off
     policy_omega_jitter: float = 0.0
+    # the CVAE policy's encoding conditioned on one fixed omega W, in training and evaluation alike (issue 6):
+    # the policy is given q(s | o_t, W) at every omega, while the clock, the intrinsic reward, the ELBO (whose
+    # rotation the checks measure) and the value keep the episode's omega.  Why: session 5's swap (check_runs.py
+    # --swap) evaluated state-input policies at 15 and 20 with their encoder conditioned on 25 instead: 7 of 12
+    # cells reached 500 against 3 of 12 as trained; this makes that input the one the policy trains on, so that
+    # no omega gives it an encoding it never saw.  0 = off (the encoding at the episode's omega, the thesis)
+    policy_omega_fixed: float = 0.0
 
     def __post_init__(self):
         robot_spec(self.env_id)
@@ -138,6 +145,15 @@ class TrainConfig:
                                              or self.policy_input == "obs-clock"):
             raise CpgbenchError("a policy omega jitter needs the CVAE, the clock recipe and an encoding in the "
                                 "policy's input (not obs-clock)")
+        if not (math.isfinite(self.policy_omega_fixed) and self.policy_omega_fixed >= 0.0):
+            raise CpgbenchError(f"fixed policy omega must be > 0 (0 = off), got {self.policy_omega_fixed}")
+        if self.policy_omega_fixed > 0:
+            check_omega(self.policy_omega_fixed)
+            if self.variant != "cvae" or self.recipe != "clock" or self.policy_input == "obs-clock":
+                raise CpgbenchError("a fixed policy omega needs the CVAE, the clock recipe and an encoding in the "
+                                    "policy's input (not obs-clock)")
+            if self.policy_omega_jitter > 0:
+                raise CpgbenchError("choose a policy omega jitter or a fixed policy omega, not both")
         if (self.num_envs * self.n_steps) % self.minibatches:
             raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
         if self.timesteps < self.num_envs * self.n_steps:

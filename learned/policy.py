@@ -41,6 +41,9 @@ class LearnedController:
         """Diagnostic (clock recipe): feed the encoder this omega while the clock keeps running at the episode's
         own omega (``None``: the episode's omega, the normal controller); see
         :func:`learned.analysis.conditioning_swap`."""
+        if omega is not None and self.cfg.policy_omega_fixed > 0:
+            raise CpgbenchError(f"{self.path}: the policy's encoding is conditioned on a fixed omega "
+                                f"({self.cfg.policy_omega_fixed:g}) already; a swap would only move its clock's start")
         if omega is not None and (self.cfg.recipe != "clock" or self.agent.rep is None):
             raise CpgbenchError(f"{self.path}: conditioning the encoder apart from the clock needs a clock-recipe "
                                 f"representation model (this is {self.cfg.variant}, recipe {self.cfg.recipe})")
@@ -67,6 +70,10 @@ class LearnedController:
             self.clock = advance(self.clock, np.array([self.omega]), DT, self.cfg.oscillator, self.cfg.r0)
             cn = torch.as_tensor(self.clock, dtype=torch.float32)
         x, mu = self.agent.make_policy_input(o, w, cn, c)
+        if self.cfg.policy_omega_fixed > 0:  # the policy's encoding at its fixed omega, as in training; s_t (the
+            # representation model's state, whose rotation the checks measure) stays at the episode's omega
+            w_pi = torch.tensor([[self.cfg.policy_omega_fixed]], dtype=torch.float32)
+            x = self.agent.input_from_mu(o, self.agent.encode(o, w_pi)[0], w, cn, c)
         self.last_state = None if mu is None else mu[0].numpy()
         return np.clip(self.agent.policy(x)[0].numpy(), -1.0, 1.0)  # as in training: the env's action box
 

@@ -26,7 +26,7 @@ class Rollout:
     returns: np.ndarray
     clock: np.ndarray | None = None  # the clock recipe: c_t (KL prior mean) and c_{t+1} (policy input)
     clock_next: np.ndarray | None = None
-    policy_omega: np.ndarray | None = None  # cfg.policy_omega_jitter > 0: the omega the policy's encoding is given
+    policy_omega: np.ndarray | None = None  # a policy omega jitter or fixed omega: what the policy's encoding is given
 
     def flat(self) -> dict[str, torch.Tensor]:
         def f(x):

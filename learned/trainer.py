@@ -170,8 +170,9 @@ class Trainer:
         if use_clock:
             buf["clock"] = np.zeros((T, N, self.obs_dim))
             buf["clock_next"] = np.zeros((T, N, self.obs_dim))
-        jittered = cfg.policy_omega_jitter > 0
-        if jittered:
+        fixed = cfg.policy_omega_fixed
+        own_omega = cfg.policy_omega_jitter > 0 or fixed > 0  # the policy's encoding at an omega of its own
+        if own_omega:
             buf["policy_omega"] = np.zeros((T, N, 1))
         n_pairs = self.obs_dim // 2
         w_int = intrinsic_weight(cfg, self.timesteps / cfg.timesteps)
@@ -193,8 +194,9 @@ class Trainer:
             if self.agent.rep is not None and mu is None:
                 mu, _ = self.agent.encode(o, w)
             mu_pi = mu
-            if jittered:
-                w_pi = torch.as_tensor((self.omega + self.jitter)[:, None], dtype=torch.float32)
+            if own_omega:
+                w_pi = torch.as_tensor((np.full(N, fixed) if fixed > 0 else self.omega + self.jitter)[:, None],
+                                       dtype=torch.float32)
                 mu_pi = self.agent.encode(o, w_pi)[0]
                 buf["policy_omega"][t] = w_pi.numpy()
             dist = self.agent.dist_from_mu(o, mu_pi, w, cn, c)

@@ -128,7 +128,8 @@ def main() -> None:
             write_csv(res.pop("records"), os.path.join(a.out, f"eval_{label}.csv"))
             if a.heading and ctrl.cfg.recipe == "clock" and ctrl.agent.rep is not None:
                 res["heading"] = {w: heading_information(ctrl, w, a.steps) for w in crit.walk_omegas}
-            if a.swap and ctrl.cfg.recipe == "clock" and ctrl.agent.rep is not None:
+            if (a.swap and ctrl.cfg.recipe == "clock" and ctrl.agent.rep is not None
+                    and not ctrl.cfg.policy_omega_fixed):  # a fixed policy omega: no conditioning to swap
                 untrained = [w for w in crit.walk_omegas if w not in ctrl.trained_omegas]
                 res["swap"] = conditioning_swap(ctrl, untrained, range(a.seeds), a.steps, executor=ex)
             res.update(label=label, checkpoint=path, recipe=ctrl.cfg.recipe, oscillator=ctrl.cfg.oscillator,

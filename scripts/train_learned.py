@@ -59,6 +59,9 @@ def main() -> None:
     ap.add_argument("--policy-omega-jitter", type=float, default=d.policy_omega_jitter, metavar="J",
                     help="CVAE, clock recipe: in training, condition the encoding the policy is given on omega + "
                          "U(-J, J), drawn per episode (the clock, rewards and ELBO keep omega; 0 = off)")
+    ap.add_argument("--policy-omega-fixed", type=float, default=d.policy_omega_fixed, metavar="W",
+                    help="CVAE, clock recipe: condition the encoding the policy is given on W at every omega, in "
+                         "training and evaluation (the clock, rewards and ELBO keep omega; 0 = off)")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
@@ -78,7 +81,7 @@ def main() -> None:
             "policy_input": a.policy_input, "target_angle": a.target_angle,
             "init_log_std": a.init_log_std, "anneal_lr": a.anneal_lr,
             "beta_target": a.beta_target, "beta_rate": a.beta_rate,
-            "policy_omega_jitter": a.policy_omega_jitter}
+            "policy_omega_jitter": a.policy_omega_jitter, "policy_omega_fixed": a.policy_omega_fixed}
     if a.omega_range is not None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:

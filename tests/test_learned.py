@@ -334,6 +334,54 @@ def test_policy_omega_jitter_conditions_only_the_policys_encoding(tmp_path):
         TrainConfig(variant="cvae", recipe="clock", policy_omega_jitter=-1.0)
 
 
+@pytest.mark.slow
+def test_fixed_policy_omega_conditions_the_policys_encoding_everywhere(tmp_path):
+    """With a fixed policy omega W the policy is given q(s | o_t, W) at every omega, in training (stored
+    log-probs, the PPO update's re-encoding) and in the saved controller, whose s_t (the state the rotation bar
+    measures) stays the encoding at the episode's own omega."""
+    from learned.clock import project_to_cycle
+    from learned.ppo import ppo_update
+
+    cfg = TrainConfig(variant="cvae", recipe="clock", beta=1.0, timesteps=270, oscillator="thesis", num_envs=3,
+                      n_steps=90, minibatches=2, epochs=1, workers=0, policy_omega_fixed=25.0)
+    tr, ro = _short_episodes_rollout(cfg, str(tmp_path))
+    assert np.all(ro.policy_omega == 25.0) and 10.0 in ro.omega and 25.0 in ro.omega
+    b = ro.flat()
+    with torch.no_grad():
+        at_w = tr.agent.encode(b["obs"], b["policy_omega"])[0]
+        own = tr.agent.encode(b["obs"], b["omega"])[0]
+        for m, same in ((at_w, True), (own, False)):
+            logp = tr.agent.dist_from_mu(b["obs"], m, b["omega"], b["clock_next"], b["clock"]).log_prob(
+                b["actions"]).sum(-1)
+            assert torch.allclose(logp, b["logp"], rtol=1e-5, atol=1e-5) == same
+    seen, encode = [], tr.agent.encode
+    tr.agent.encode = lambda o, w: (seen.append(w.clone()), encode(o, w))[1]
+    assert np.isfinite(ppo_update(tr.agent, tr.opt, ro, tr.cfg, tr.gen)["policy_loss"])
+    assert sum(bool((w == 25.0).all()) for w in seen) >= tr.cfg.minibatches
+    tr.agent.encode = encode
+    tr.save()
+    ctrl = LearnedController(tr.ckpt_path)
+    obs = np.random.default_rng(0).normal(size=tr.obs_dim)
+    ctrl.reset(10.0, 0)
+    a = ctrl.act(obs)
+    with torch.no_grad():
+        o = torch.as_tensor(ctrl.norm.obs(obs[None]), dtype=torch.float32)
+        s10 = ctrl.agent.encode(o, torch.tensor([[10.0]]))[0]
+        s25 = ctrl.agent.encode(o, torch.tensor([[25.0]]))[0]
+        c = torch.as_tensor(project_to_cycle(s10.numpy().astype(float), cfg.r0), dtype=torch.float32)
+        cn = torch.as_tensor(ctrl.clock, dtype=torch.float32)
+        want = ctrl.agent.policy(ctrl.agent.input_from_mu(o, s25, torch.tensor([[10.0]]), cn, c))[0]
+    np.testing.assert_allclose(a, np.clip(want.numpy(), -1, 1), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(ctrl.last_state, s10[0].numpy(), rtol=1e-6)
+    with pytest.raises(CpgbenchError, match="fixed omega"):
+        ctrl.condition_encoder_on(10.0)
+    for bad in (dict(variant="vae"), dict(policy_input="obs-clock"), dict(policy_omega_jitter=5.0)):
+        with pytest.raises(CpgbenchError, match="fixed policy omega|not both"):
+            TrainConfig(**{"variant": "cvae", "recipe": "clock", "policy_omega_fixed": 25.0, **bad})
+    with pytest.raises(CpgbenchError, match="fixed policy omega must be"):
+        TrainConfig(variant="cvae", recipe="clock", policy_omega_fixed=-1.0)
+
+
 def test_phase_policy_input_hides_the_clock_speed():
     """policy_input="phase" feeds (s_t - c_t, c_{t+1}): for the same encoded deviation and the same next clock
     phase, two omegas give the same input (the state input (s_t, c_{t+1}) tells them apart)."""
