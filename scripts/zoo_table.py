@@ -87,6 +87,10 @@ def row(name: str) -> list[str] | None:
             kind += f", lr {cfg['lr']:g} annealed to 0"
         if cfg.get("beta_target", 0.0):
             kind += f", beta adapted to tracking error {cfg['beta_target']:g}"
+        if cfg.get("policy_omega_jitter", 0.0):
+            kind += f", policy's encoding at omega + U(-{cfg['policy_omega_jitter']:g}, {cfg['policy_omega_jitter']:g})"
+        if cfg.get("policy_omega_fixed", 0.0):
+            kind += f", policy's encoding at omega {cfg['policy_omega_fixed']:g}"
         env, form = cfg["env_id"], cfg["oscillator"] if cfg["variant"] != "mlp" else "—"
         p_omega = _p_omega(cfg) if cfg["variant"] != "mlp" else "—"
         budget = f"{prov['timesteps'] / 1e6:.2f}M steps, seed {cfg['seed']}"
