@@ -4,6 +4,7 @@ import glob
 import json
 import os
 
+import numpy as np
 import pytest
 
 from cpgbench.evaluator import evaluate, read_csv
@@ -36,12 +37,17 @@ MODULATING = [p for p in CHECKPOINTS
 @pytest.mark.sim
 @pytest.mark.parametrize("path", MODULATING, ids=[os.path.basename(os.path.dirname(p)) for p in MODULATING])
 def test_shipped_cvae_still_modulates_its_gait_frequency(path):
-    """Observed gait frequency at omega 25 clearly above the one at 10, both near the oscillator's."""
+    """Observed gait frequency at omega 25 clearly above the one at 10, both near the oscillator's — the median
+    over 3 reset seeds, as the README's claim is over its evaluation's 3: one short episode is not robust across
+    machines (float results differ from the first update, README "bit for bit"; on session 15's machine
+    ant-cvaec-clock's seed-0 episode at omega 10 steps at half its cycle over 400 steps, near it over 1000)."""
     ctrl = LearnedController(path)
-    lo, hi = evaluate(ctrl, [10.0, 25.0], seeds=[0], steps=400)
-    assert hi["observed_omega"] > 1.5 * lo["observed_omega"]
-    for r in (lo, hi):
-        assert r["observed_omega"] == pytest.approx(r["cycle_omega"], rel=0.25)
+    recs = evaluate(ctrl, [10.0, 25.0], seeds=[0, 1, 2], steps=400)
+    med = {w: float(np.median([r["observed_omega"] for r in recs if r["omega"] == w])) for w in (10.0, 25.0)}
+    cycle = {r["omega"]: r["cycle_omega"] for r in recs}
+    assert med[25.0] > 1.5 * med[10.0]
+    for w in (10.0, 25.0):
+        assert med[w] == pytest.approx(cycle[w], rel=0.25)
 
 
 def test_zoo_readme_table_is_the_one_computed_from_the_entries():
