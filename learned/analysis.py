@@ -154,10 +154,15 @@ def conditioning_swap(ctrl, omegas, seeds=(0, 1), steps: int = 1000, executor=No
 
 
 def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int = 1000, executor=None,
-              progress=None) -> dict:
-    """Evaluate ``ctrl`` over ``omegas`` x ``seeds`` and score it; returns records, per-omega means and verdicts."""
+              progress=None, first_seed: int = 0) -> dict:
+    """Evaluate ``ctrl`` over ``omegas`` x reset seeds ``first_seed .. first_seed + seeds - 1`` and score it;
+    returns records, per-omega means and verdicts. A ``first_seed`` past the seeds a checkpoint was selected on
+    makes a held-out check (the encoded rotation and the gait maps always use reset seed 0)."""
+    if first_seed < 0:
+        raise ValueError(f"first_seed must be >= 0, got {first_seed}")
     grid = sorted(set(float(w) for w in omegas) | set(criteria.walk_omegas))
-    recs = evaluate(ctrl, grid, range(seeds), steps, executor=executor, progress=progress)
+    recs = evaluate(ctrl, grid, range(first_seed, first_seed + seeds), steps, executor=executor,
+                    progress=progress)
     mean = {k: by_omega(recs, k) for k in ("progress_return", "observed_omega", "cycle_omega", "mean_abs_torque",
                                            "path_length")}
     per_omega = {w: {"progress": mean["progress_return"][w][0],

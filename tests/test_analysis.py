@@ -173,3 +173,28 @@ def test_peak_and_final_of_a_training_curve(tmp_path):
     (tmp_path / "bad.csv").write_text("timesteps,lr\n1000,abc\n")
     with pytest.raises(CpgbenchError, match="non-numeric 'lr'"):
         read_curve(str(tmp_path / "bad.csv"), "lr")
+
+
+def test_check_run_evaluates_the_reset_seeds_from_first_seed(monkeypatch):
+    """A held-out check (``--first-seed``) must evaluate reset seeds past the ones a checkpoint was chosen on."""
+    import learned.analysis as analysis
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def fake_evaluate(ctrl, grid, seeds, steps, **kw):
+        seen["grid"], seen["seeds"] = grid, list(seeds)
+        raise Stop
+
+    monkeypatch.setattr(analysis, "evaluate", fake_evaluate)
+    with pytest.raises(Stop):
+        analysis.check_run(None, [12.5], 2, first_seed=2)
+    assert seen["seeds"] == [2, 3]
+    assert seen["grid"] == [10.0, 12.5, 15.0, 20.0, 25.0]  # the walk omegas are always in the grid
+    with pytest.raises(Stop):
+        analysis.check_run(None, [12.5], 3)
+    assert seen["seeds"] == [0, 1, 2]
+    with pytest.raises(ValueError, match="first_seed"):
+        analysis.check_run(None, [12.5], 2, first_seed=-1)
