@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import os
+import shutil
 import time
 
 import numpy as np
@@ -89,9 +90,14 @@ def make_optimizer(agent: torch.nn.Module, lr: float) -> torch.optim.Optimizer:
 
 
 class Trainer:
-    def __init__(self, cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True):
+    def __init__(self, cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True,
+                 keep_every: int = 0):
         self.cfg, self.out, self.show = cfg, out, progress
         self.ckpt_path = os.path.join(out, "checkpoint.pt")
+        if keep_every < 0 or (keep_every and keep_every % cfg.checkpoint_every):
+            raise CpgbenchError(f"--keep-every must be 0 or a multiple of --checkpoint-every "
+                                f"({cfg.checkpoint_every}), got {keep_every}")
+        self.keep_every = keep_every  # updates; 0 = keep only the last checkpoint
         spec = robot_spec(cfg.env_id)
         self.obs_dim, self.act_dim = spec.obs_dim, spec.action_dim
         self.update_i, self.timesteps, self.wall = 0, 0, 0.0
@@ -321,6 +327,8 @@ class Trainer:
                 bar.update(1)
                 if self.update_i % cfg.checkpoint_every == 0 or self.update_i == n_updates:
                     self.save()
+                    if self.keep_every and (self.update_i % self.keep_every == 0 or self.update_i == n_updates):
+                        self.keep()
                     if self.update_i < n_updates:
                         self._start_segment()
         finally:
@@ -340,6 +348,15 @@ class Trainer:
             "ep_stats": [list(x) for x in self.ep_stats[-100:]], "beta": self.beta, "provenance": prov,
         })
         self._write_log()
+
+    def keep(self) -> str:
+        """A copy of the checkpoint just saved, as ``checkpoints/step-<timesteps>.pt`` (written atomically), for
+        choosing a checkpoint afterwards (``scripts/select_checkpoint.py``); returns its path."""
+        path = os.path.join(self.out, "checkpoints", f"step-{self.timesteps:09d}.pt")
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        shutil.copyfile(self.ckpt_path, path + ".tmp")
+        os.replace(path + ".tmp", path)
+        return path
 
     def _write_log(self) -> None:
         path = os.path.join(self.out, "progress.csv")
@@ -386,6 +403,6 @@ class Trainer:
         os.replace(path + ".tmp.png", path)
 
 
-def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True) -> dict:
-    return Trainer(cfg, out, resume=resume, progress=progress).train()
+def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True, keep_every: int = 0) -> dict:
+    return Trainer(cfg, out, resume=resume, progress=progress, keep_every=keep_every).train()
 

@@ -66,6 +66,11 @@ def main() -> None:
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
     ap.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
+    ap.add_argument("--keep-every", type=int, default=0, metavar="N",
+                    help="also keep a copy of every Nth update's checkpoint and of the last one in "
+                         "OUT/checkpoints/step-<timesteps>.pt, to choose from afterwards "
+                         "(scripts/select_checkpoint.py); "
+                         "a multiple of --checkpoint-every; 0 = keep only the last")
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--seeds", type=int, nargs="+", default=None,
                     help="train one run per seed in parallel on --executor, into OUT/seed<k>, and summarize")
@@ -101,7 +106,7 @@ def main() -> None:
             print(f"{k:>24}: {m:.3f} ± {h:.3f} (95 % CI over {len(a.seeds)} seeds)")
         print(f"wrote {os.path.join(out, 'seeds_summary.json')}")
         return
-    last = train(cfg, out, resume=a.resume)
+    last = train(cfg, out, resume=a.resume, keep_every=a.keep_every)
     print(f"done: {last.get('timesteps')} steps, mean return {last.get('ep_return', float('nan')):.1f}; "
           f"wrote {os.path.join(out, 'checkpoint.pt')}")
 

@@ -1,4 +1,5 @@
 import csv
+import os
 
 import numpy as np
 import pytest
@@ -184,7 +185,7 @@ def test_annealed_learning_rate_reaches_the_optimizer_and_the_log(tmp_path):
 def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluates(tmp_path):
     cfg = TrainConfig(variant="cvae", timesteps=4 * 128, **TINY)
     full = tmp_path / "full"
-    train(cfg, str(full), progress=False)
+    train(cfg, str(full), progress=False, keep_every=2)
     # the same run, stopped after 2 updates (one checkpoint) and resumed
     half = tmp_path / "half"
     from dataclasses import replace
@@ -195,6 +196,17 @@ def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluat
     for k in a["model"]:
         torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
     assert a["timesteps"] == b["timesteps"] == 512
+    # --keep-every 2: a copy of the checkpoint at updates 2 and 4, the last one equal to checkpoint.pt
+    kept = sorted(os.listdir(full / "checkpoints"))
+    assert kept == ["step-000000256.pt", "step-000000512.pt"]
+    k1, k2 = (torch.load(full / "checkpoints" / f, weights_only=True) for f in kept)
+    assert (k1["timesteps"], k2["timesteps"]) == (256, 512)
+    for k in a["model"]:
+        torch.testing.assert_close(k2["model"][k], a["model"][k], rtol=0, atol=0)
+    assert any(not torch.equal(k1["model"][k], a["model"][k]) for k in a["model"])
+    assert not (half / "checkpoints").exists()  # off by default
+    with pytest.raises(CpgbenchError, match="multiple of --checkpoint-every"):
+        train(cfg, str(tmp_path / "bad"), progress=False, keep_every=3)
     # the resumed log is the uninterrupted one, rows written before the resume included (ints stay ints)
     timing = {"wall_s", "env_steps_per_s", "collect_s", "update_s"}
     ra, rb = (list(csv.DictReader(open(d / "progress.csv"))) for d in (full, half))
