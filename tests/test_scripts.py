@@ -77,6 +77,30 @@ def test_report_and_plots(tiny, tmp_path):
     assert len(m["mean_rel_radius_error"]) == 14 and len(m["angular_velocity"]) == 14
 
 
+def test_select_checkpoint_chooses_checks_the_choice_on_heldout_seeds_and_resumes(tiny, tmp_path):
+    # candidates: the tiny run (does nothing) and the shipped fixed-25 policy; on 150-step episodes with the
+    # walking bar at 0 the shipped one passes the other bars, so it is chosen and checked on reset seed 1
+    zoo = os.path.join(ROOT, "zoo", "ant-cvae-clock-fixed25", "checkpoint.pt")
+    args = ["select_checkpoint.py", "--checkpoint", tiny / "cvae" / "checkpoint.pt", zoo, "--name", "t",
+            "--omegas", 10, 25, "--seeds", 1, "--steps", 150, "--min-progress", 0, "--workers", 0, "--out", tmp_path]
+    script(*args)
+    sel = json.loads((tmp_path / "selection.json").read_text())
+    assert [c["label"] for c in sel["candidates"]] == ["t-0.000M", "t-1.499M"]  # sorted by training steps
+    assert [c["passes"] for c in sel["candidates"]] == [False, True]
+    assert sel["chosen"] == "t-1.499M" and sel["heldout_reset_seeds"] == [1]
+    assert sel["heldout"]["label"] == "t-1.499M-ho" and sel["heldout"]["first_seed"] == 1
+    assert sel["passes_heldout"] == sel["heldout"]["passes"]
+    held = json.loads((tmp_path / "heldout.json").read_text())["runs"][0]
+    assert {r["seed"] for r in csv.DictReader(open(tmp_path / "eval_t-1.499M-ho.csv"))} == {"1"}
+    assert held["label"] == "t-1.499M-ho"
+    for f in ("selection.md", "selection.png", "check.json", "candidates/t-0.000M.json"):
+        assert (tmp_path / f).exists()
+    # --resume reuses every check (same files, seeds and criteria)
+    p = script(*args, "--resume")
+    assert p.stdout.count("reused") == 3
+    assert json.loads((tmp_path / "selection.json").read_text())["candidates"] == sel["candidates"]
+
+
 @pytest.mark.parametrize("args, message", [
     (["evaluate.py", "--controller", "cpg", "--cpg", "/nope/cpg.json", "--out", "/tmp/x"], "CPG file not found"),
     (["evaluate.py", "--controller", "learned", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
@@ -92,6 +116,10 @@ def test_report_and_plots(tiny, tmp_path):
     (["check_runs.py", "--checkpoint", "/a.pt", "/b.pt", "--group", "g", "--out", "/tmp/x"],
      "1 groups for 2 checkpoints"),
     (["train_learned.py", "--warmup", "0.5", "2"], "warmup fractions"),
+    (["train_learned.py", "--keep-every", "15", "--out", "/tmp/x"], "multiple of --checkpoint-every"),
+    (["select_checkpoint.py", "--checkpoint", "/a.pt", "--heldout-first-seed", "1", "--out", "/tmp/x"],
+     "overlaps the selection reset seeds 0-1"),
+    (["select_checkpoint.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
     (["compare_returns.py", "--runs", "/nope", "--reference", "/nope2"], "no progress.csv in /nope"),
     (["curve_peaks.py", "--runs", "/nope"], "no progress.csv at /nope"),
     (["summarize_checks.py", "--check", "/nope.json", "--run", "a", "--group", "g", "--out", "/tmp/x"],

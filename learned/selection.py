@@ -1,0 +1,66 @@
+"""Choosing one of a run's checkpoints (issue 6), and judging the choice on reset seeds it was not chosen on.
+
+A run trained with ``--keep-every`` leaves a checkpoint every N updates.  Each candidate is scored by
+:func:`learned.analysis.check_run` on the *selection* reset seeds; :func:`choose` picks one by the fixed rule
+below; the chosen checkpoint is then checked again on *held-out* reset seeds, and only that verdict counts.
+The rule looks at the selection check alone, so the held-out check is an honest estimate of how the choice does.
+"""
+
+from __future__ import annotations
+
+RULE = ("among the candidates that pass every bar on the selection reset seeds, the one with the largest "
+        "worst-case progress over the walk omegas (ties: the earliest); when none passes, none is chosen")
+
+
+def worst_progress(row: dict, walk_omegas) -> float:
+    """The smallest per-omega worst-case progress return over the walk omegas: the walking margin."""
+    return float(min(row["per_omega"][float(w)]["min_progress"] for w in walk_omegas))
+
+
+def choose(rows: list[dict], walk_omegas) -> int | None:
+    """Index of the chosen candidate under :data:`RULE`, or ``None`` when no candidate passes."""
+    best = None
+    for i, r in enumerate(rows):
+        if r["passes"] and (best is None or worst_progress(r, walk_omegas) > worst_progress(rows[best], walk_omegas)):
+            best = i
+    return best
+
+
+def summary_row(row: dict, walk_omegas) -> dict:
+    """The numbers a selection table shows for one check row."""
+    trk = row["tracking"]
+    return {"label": row["label"], "checkpoint": row["checkpoint"], "timesteps": row["timesteps"],
+            "first_seed": row["first_seed"], "seeds": row["seeds"],
+            "min_progress": {float(w): row["per_omega"][float(w)]["min_progress"] for w in walk_omegas},
+            "worst_progress": worst_progress(row, walk_omegas), "slope": trk.get("slope_vs_cycle"),
+            "monotonic": bool(trk.get("monotonic")),
+            **{k: bool(row[k]) for k in ("walks", "modulates", "rotates", "passes")}}
+
+
+def selection_plot(candidates: list[dict], chosen: int | None, heldout: dict | None, path: str, title: str,
+                   min_progress: float = 500.0) -> None:
+    """Worst-case progress and slope of each candidate over its timesteps (filled: passes), the chosen one
+    circled, and its held-out worst-case progress as a star."""
+    from cpgbench.plots import plt, save
+
+    x = [c["timesteps"] / 1e6 for c in candidates]
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    ax.plot(x, [c["worst_progress"] for c in candidates], "-", color="C0", lw=1)
+    for xi, c in zip(x, candidates):
+        ax.plot(xi, c["worst_progress"], "o", color="C0", mfc="C0" if c["passes"] else "white")
+    ax.axhline(min_progress, color="0.6", ls="--", lw=1)
+    if chosen is not None:
+        ax.plot(x[chosen], candidates[chosen]["worst_progress"], "o", ms=14, mfc="none", mec="C3",
+                label="chosen")
+        if heldout is not None:
+            ax.plot(x[chosen], heldout["worst_progress"], "*", ms=14, color="C3",
+                    label=f"chosen, held-out reset seeds ({'passes' if heldout['passes'] else 'fails'})")
+        ax.legend(loc="lower left", fontsize=8)
+    ax.set_xlabel("training steps (M)")
+    ax.set_ylabel("worst-case progress over walk omegas (filled: passes)")
+    ax2 = ax.twinx()
+    ax2.plot(x, [c["slope"] for c in candidates], "s:", color="C2", ms=4)
+    ax2.set_ylabel("slope of observed omega vs cycle_omega", color="C2")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    save(fig, path)

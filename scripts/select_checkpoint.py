@@ -1,0 +1,124 @@
+#!/usr/bin/env python
+"""Choose one of a run's kept checkpoints (``train_learned.py --keep-every``) by issue 6's check on the selection
+reset seeds, then check the choice on held-out reset seeds: only the held-out verdict counts.  Writes, in OUT:
+candidates/<label>.json (one per candidate, reused by --resume), check.json (the candidates' check rows, the
+format of check_runs.py), heldout.json, selection.json / selection.md (the rule, the table, the choice, the
+held-out verdict), selection.png and each check's eval CSV.
+
+  python scripts/select_checkpoint.py --checkpoint runs/a/checkpoints/step-*.pt --name a --out runs/select-a
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _cli import default_omegas, load_controller, progress_bar, run  # noqa: E402
+
+
+def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, ex, out: str) -> dict:
+    """The check row of one checkpoint on reset seeds first_seed .. first_seed + seeds - 1, cached as
+    OUT/candidates/<label>.json (reused by --resume when it is of the same file, seeds and criteria)."""
+    from dataclasses import asdict
+
+    from cpgbench.evaluator import write_csv
+    from cpgbench.io import atomic_write_json
+    from learned.analysis import check_run
+
+    cache = os.path.join(out, "candidates", f"{label}.json")
+    if a.resume and os.path.exists(cache):
+        with open(cache) as f:
+            row = json.load(f)
+        same = json.loads(json.dumps(asdict(crit)))  # as JSON stores it (tuples as lists)
+        if (row["checkpoint"], row["first_seed"], row["seeds"], row["criteria"]) == (path, first_seed, seeds, same):
+            for k in ("per_omega", "gait_maps", "rotation"):  # JSON turned the omega keys into strings
+                row[k] = {float(w): v for w, v in row.get(k, {}).items()}
+            print(f"{label}: reused {cache}")
+            return row
+    bar, cb = progress_bar(len(set(a.omegas) | set(crit.walk_omegas)) * seeds, f"check {label}")
+    res = check_run(ctrl, a.omegas, seeds, crit, a.steps, executor=ex, progress=cb, first_seed=first_seed)
+    bar.close()
+    write_csv(res.pop("records"), os.path.join(out, f"eval_{label}.csv"))
+    res.update(label=label, checkpoint=path, recipe=ctrl.cfg.recipe, oscillator=ctrl.cfg.oscillator,
+               timesteps=ctrl.timesteps, seed=ctrl.cfg.seed, first_seed=first_seed, seeds=seeds)
+    atomic_write_json(cache, res)
+    return res
+
+
+def main() -> None:
+    from check_runs import markdown
+
+    from cpgbench.errors import CpgbenchError
+    from cpgbench.executor import EXECUTORS, make_executor
+    from cpgbench.io import atomic_write_json, atomic_write_text
+    from learned.analysis import Criteria
+    from learned.selection import RULE, choose, selection_plot, summary_row
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", nargs="+", required=True, help="the candidates (any order; sorted by steps)")
+    ap.add_argument("--name", default=None, help="the run's name, prefix of each candidate's label "
+                                                 "(default: the folder above checkpoints/)")
+    ap.add_argument("--omegas", type=float, nargs="*", default=default_omegas())
+    ap.add_argument("--seeds", type=int, default=2, help="selection reset seeds per omega: 0 .. SEEDS-1")
+    ap.add_argument("--heldout-first-seed", type=int, default=None,
+                    help="first held-out reset seed (default: SEEDS, the first one not used for the choice)")
+    ap.add_argument("--heldout-seeds", type=int, default=None, help="held-out reset seeds per omega (default SEEDS)")
+    ap.add_argument("--steps", type=int, default=1000)
+    ap.add_argument("--min-progress", type=float, default=Criteria.min_progress)
+    ap.add_argument("--min-slope", type=float, default=Criteria.min_slope)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--executor", choices=EXECUTORS, default="local")
+    ap.add_argument("--resume", action="store_true", help="reuse the candidate checks already in OUT/candidates")
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args()
+    h_first = a.seeds if a.heldout_first_seed is None else a.heldout_first_seed
+    h_seeds = a.seeds if a.heldout_seeds is None else a.heldout_seeds
+    if a.seeds < 1 or h_seeds < 1:
+        raise CpgbenchError(f"--seeds and --heldout-seeds must be >= 1, got {a.seeds} and {h_seeds}")
+    if h_first < a.seeds:
+        raise CpgbenchError(f"--heldout-first-seed {h_first} overlaps the selection reset seeds 0-{a.seeds - 1}")
+    crit = Criteria(min_progress=a.min_progress, min_slope=a.min_slope)
+    ctrls = sorted(((load_controller("learned", p), p) for p in a.checkpoint),  # a bad file fails before any work
+                   key=lambda cp: cp[0].timesteps)
+    name = a.name or os.path.basename(os.path.dirname(os.path.dirname(os.path.abspath(a.checkpoint[0]))))
+    labels = [f"{name}-{c.timesteps / 1e6:.3f}M" for c, _ in ctrls]
+    if len(set(labels)) != len(labels):
+        raise CpgbenchError("two candidates have the same number of training steps")
+    os.makedirs(os.path.join(a.out, "candidates"), exist_ok=True)
+    with make_executor(a.executor, a.workers) as ex:
+        rows = [_checked(c, p, lab, a, crit, 0, a.seeds, ex, a.out) for (c, p), lab in zip(ctrls, labels)]
+        i = choose(rows, crit.walk_omegas)
+        held = None
+        if i is not None:
+            c, p = ctrls[i]
+            held = _checked(c, p, f"{labels[i]}-ho", a, crit, h_first, h_seeds, ex, a.out)
+    cands = [summary_row(r, crit.walk_omegas) for r in rows]
+    held_s = summary_row(held, crit.walk_omegas) if held else None
+    sel = {"command": " ".join(sys.argv), "rule": RULE, "selection_reset_seeds": list(range(a.seeds)),
+           "heldout_reset_seeds": list(range(h_first, h_first + h_seeds)), "candidates": cands,
+           "chosen": None if i is None else labels[i], "heldout": held_s,
+           "passes_heldout": bool(held_s and held_s["passes"])}
+    atomic_write_json(os.path.join(a.out, "check.json"), {"command": sel["command"], "runs": rows})
+    atomic_write_json(os.path.join(a.out, "heldout.json"), {"command": sel["command"], "runs": [held] if held else []})
+    atomic_write_json(os.path.join(a.out, "selection.json"), sel)
+    span = lambda f, n: f"{f}" if n == 1 else f"{f}-{f + n - 1}"  # noqa: E731
+    verdict = ("no candidate passes on the selection reset seeds: nothing chosen" if i is None else
+               f"chosen: **{labels[i]}**; on held-out reset seeds {span(h_first, h_seeds)} it "
+               f"{'**passes**' if held_s['passes'] else '**fails**'} (worst-case progress "
+               + " / ".join(f"{v:.0f}" for v in held_s["min_progress"].values())
+               + f", slope {held_s['slope']:.2f})")
+    md = (f"Generated by `python {sel['command']}`\n\nRule: {RULE}.\n\n"
+          f"Selection check (reset seeds {span(0, a.seeds)}):\n\n{markdown(rows, crit.walk_omegas)}\n{verdict}\n"
+          + (f"\nHeld-out check:\n\n{markdown([held], crit.walk_omegas)}" if held else ""))
+    atomic_write_text(os.path.join(a.out, "selection.md"), md)
+    short = ("nothing passes on the selection reset seeds" if i is None else
+             f"chosen {labels[i]}: {'passes' if held_s['passes'] else 'fails'} on held-out reset seeds")
+    selection_plot(cands, i, held_s, os.path.join(a.out, "selection.png"), f"{name}\n{short}", crit.min_progress)
+    print(md)
+
+
+if __name__ == "__main__":
+    run(main)
