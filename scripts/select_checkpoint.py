@@ -72,6 +72,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--executor", choices=EXECUTORS, default="local")
     ap.add_argument("--resume", action="store_true", help="reuse the candidate checks already in OUT/candidates")
+    ap.add_argument("--candidates-only", action="store_true",
+                    help="check the candidates (into OUT/candidates) and stop: no choice yet, e.g. while the run "
+                         "still trains; a later --resume reuses them")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
     h_first = a.seeds if a.heldout_first_seed is None else a.heldout_first_seed
@@ -90,6 +93,9 @@ def main() -> None:
     os.makedirs(os.path.join(a.out, "candidates"), exist_ok=True)
     with make_executor(a.executor, a.workers) as ex:
         rows = [_checked(c, p, lab, a, crit, 0, a.seeds, ex, a.out) for (c, p), lab in zip(ctrls, labels)]
+        if a.candidates_only:
+            print(f"checked {len(rows)} candidates into {os.path.join(a.out, 'candidates')}")
+            return
         i = choose(rows, crit.walk_omegas)
         held = None
         if i is not None:

@@ -77,13 +77,18 @@ def test_report_and_plots(tiny, tmp_path):
     assert len(m["mean_rel_radius_error"]) == 14 and len(m["angular_velocity"]) == 14
 
 
-def test_select_checkpoint_chooses_checks_the_choice_on_heldout_seeds_and_resumes(tiny, tmp_path):
+def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_heldout_seeds(tiny, tmp_path):
     # candidates: the tiny run (does nothing) and the shipped fixed-25 policy; on 150-step episodes with the
     # walking bar at 0 the shipped one passes the other bars, so it is chosen and checked on reset seed 1
     zoo = os.path.join(ROOT, "zoo", "ant-cvae-clock-fixed25", "checkpoint.pt")
     args = ["select_checkpoint.py", "--checkpoint", tiny / "cvae" / "checkpoint.pt", zoo, "--name", "t",
             "--omegas", 10, 25, "--seeds", 1, "--steps", 150, "--min-progress", 0, "--workers", 0, "--out", tmp_path]
-    script(*args)
+    # first the candidates alone (as while a run still trains), then the choice, reusing them
+    script(*args, "--candidates-only")
+    assert sorted(os.listdir(tmp_path / "candidates")) == ["t-0.000M.json", "t-1.499M.json"]
+    assert not (tmp_path / "selection.json").exists()
+    p = script(*args, "--resume")
+    assert p.stdout.count("reused") == 2  # same files, seeds and criteria
     sel = json.loads((tmp_path / "selection.json").read_text())
     assert [c["label"] for c in sel["candidates"]] == ["t-0.000M", "t-1.499M"]  # sorted by training steps
     assert [c["passes"] for c in sel["candidates"]] == [False, True]
@@ -95,10 +100,6 @@ def test_select_checkpoint_chooses_checks_the_choice_on_heldout_seeds_and_resume
     assert held["label"] == "t-1.499M-ho"
     for f in ("selection.md", "selection.png", "check.json", "candidates/t-0.000M.json"):
         assert (tmp_path / f).exists()
-    # --resume reuses every check (same files, seeds and criteria)
-    p = script(*args, "--resume")
-    assert p.stdout.count("reused") == 3
-    assert json.loads((tmp_path / "selection.json").read_text())["candidates"] == sel["candidates"]
 
 
 @pytest.mark.parametrize("args, message", [
