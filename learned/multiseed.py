@@ -25,7 +25,7 @@ def train_seed(task: dict) -> dict:
     cfg = TrainConfig.from_dict(task["config"])
     out = task["out"]
     resume = os.path.exists(os.path.join(out, "checkpoint.pt")) and task.get("resume", True)
-    last = train(cfg, out, resume=resume, progress=False)
+    last = train(cfg, out, resume=resume, progress=False, keep_every=task.get("keep_every", 0))
     ctrl = LearnedController(os.path.join(out, "checkpoint.pt"))
     recs = evaluate(ctrl, task["eval_omegas"], range(task["eval_seeds"]), task["eval_steps"])
     write_csv(recs, os.path.join(out, "eval.csv"))
@@ -36,9 +36,10 @@ def train_seed(task: dict) -> dict:
 
 
 def train_seeds(cfg: TrainConfig, seeds, out: str, executor, eval_omegas, eval_seeds: int = 1,
-                eval_steps: int = 1000) -> dict:
+                eval_steps: int = 1000, keep_every: int = 0) -> dict:
     tasks = [{"config": replace(cfg, seed=s, workers=0).to_dict(), "out": os.path.join(out, f"seed{s}"),
-              "eval_omegas": list(eval_omegas), "eval_seeds": eval_seeds, "eval_steps": eval_steps} for s in seeds]
+              "eval_omegas": list(eval_omegas), "eval_seeds": eval_seeds, "eval_steps": eval_steps,
+              "keep_every": keep_every} for s in seeds]
     rows = executor.map(train_seed, tasks)
     keys = [k for k in rows[0] if k not in ("seed", "out") and isinstance(rows[0][k], (int, float))
             and not isinstance(rows[0][k], bool)]

@@ -89,15 +89,21 @@ def make_optimizer(agent: torch.nn.Module, lr: float) -> torch.optim.Optimizer:
         return torch.optim.Adam(agent.parameters(), lr=lr, eps=1e-5, foreach=True)
 
 
+def check_keep_every(keep_every: int, checkpoint_every: int) -> int:
+    """``keep_every`` if it is 0 or a multiple of ``checkpoint_every`` (a copy is kept at a checkpoint), else a
+    one-line error."""
+    if keep_every < 0 or (keep_every and keep_every % checkpoint_every):
+        raise CpgbenchError(f"--keep-every must be 0 or a multiple of --checkpoint-every ({checkpoint_every}), "
+                            f"got {keep_every}")
+    return keep_every
+
+
 class Trainer:
     def __init__(self, cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True,
                  keep_every: int = 0):
         self.cfg, self.out, self.show = cfg, out, progress
         self.ckpt_path = os.path.join(out, "checkpoint.pt")
-        if keep_every < 0 or (keep_every and keep_every % cfg.checkpoint_every):
-            raise CpgbenchError(f"--keep-every must be 0 or a multiple of --checkpoint-every "
-                                f"({cfg.checkpoint_every}), got {keep_every}")
-        self.keep_every = keep_every  # updates; 0 = keep only the last checkpoint
+        self.keep_every = check_keep_every(keep_every, cfg.checkpoint_every)  # updates; 0 = only the last
         spec = robot_spec(cfg.env_id)
         self.obs_dim, self.act_dim = spec.obs_dim, spec.action_dim
         self.update_i, self.timesteps, self.wall = 0, 0, 0.0

@@ -14,7 +14,7 @@ from _cli import run  # noqa: E402
 def main() -> None:
     from cpgbench.envs import SUPPORTED_ENVS
     from learned.config import DEFAULT_RECIPE, POLICY_INPUTS, RECIPES, VARIANTS, TrainConfig, table_defaults
-    from learned.trainer import train
+    from learned.trainer import check_keep_every, train
 
     d = TrainConfig()
     ap = argparse.ArgumentParser(description=__doc__)
@@ -95,13 +95,15 @@ def main() -> None:
         if getattr(a, k) is not None:
             over[k] = getattr(a, k)
     cfg = table_defaults(a.env, a.variant, a.recipe, **over)
+    check_keep_every(a.keep_every, cfg.checkpoint_every)  # before any seed starts
     out = a.out or os.path.join("runs", f"{a.env.split('Bullet')[0].lower()}-{a.variant}-s{a.seed}")
     if a.seeds:
         from cpgbench.executor import make_executor
         from learned.multiseed import train_seeds
 
         with make_executor(a.executor, a.parallel, a.ray_address) as ex:
-            summ = train_seeds(cfg, a.seeds, out, ex, eval_omegas=[10.0 + 2.5 * i for i in range(7)])
+            summ = train_seeds(cfg, a.seeds, out, ex, eval_omegas=[10.0 + 2.5 * i for i in range(7)],
+                               keep_every=a.keep_every)
         for k, (m, h) in summ["mean_ci95"].items():
             print(f"{k:>24}: {m:.3f} ± {h:.3f} (95 % CI over {len(a.seeds)} seeds)")
         print(f"wrote {os.path.join(out, 'seeds_summary.json')}")

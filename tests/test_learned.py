@@ -233,8 +233,9 @@ def test_multiseed_training_summarizes_across_seeds(tmp_path):
 
     cfg = TrainConfig(variant="mlp", timesteps=128, num_envs=2, n_steps=64, minibatches=4, epochs=1, workers=0)
     with make_executor("serial") as ex:
-        s = train_seeds(cfg, [0, 1], str(tmp_path), ex, eval_omegas=[10.0, 25.0], eval_steps=30)
+        s = train_seeds(cfg, [0, 1], str(tmp_path), ex, eval_omegas=[10.0, 25.0], eval_steps=30, keep_every=10)
     assert [r["seed"] for r in s["per_seed"]] == [0, 1]
+    assert os.listdir(tmp_path / "seed1" / "checkpoints") == ["step-000000128.pt"]  # the last one, kept
     assert (tmp_path / "seed0" / "checkpoint.pt").exists() and (tmp_path / "seeds_summary.json").exists()
     m, h = s["mean_ci95"]["eval_progress"]
     assert np.isfinite(m) and h >= 0

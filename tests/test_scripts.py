@@ -118,6 +118,8 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
      "1 groups for 2 checkpoints"),
     (["train_learned.py", "--warmup", "0.5", "2"], "warmup fractions"),
     (["train_learned.py", "--keep-every", "15", "--out", "/tmp/x"], "multiple of --checkpoint-every"),
+    (["train_learned.py", "--keep-every", "15", "--seeds", "0", "1", "--out", "/tmp/x"],
+     "multiple of --checkpoint-every"),
     (["select_checkpoint.py", "--checkpoint", "/a.pt", "--heldout-first-seed", "1", "--out", "/tmp/x"],
      "overlaps the selection reset seeds 0-1"),
     (["select_checkpoint.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
