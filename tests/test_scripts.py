@@ -100,6 +100,10 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     assert held["label"] == "t-1.499M-ho"
     for f in ("selection.md", "selection.png", "check.json", "candidates/t-0.000M.json"):
         assert (tmp_path / f).exists()
+    script("summarize_selections.py", "--selection", tmp_path, "--out", tmp_path / "sum" / "summary")
+    summ = json.loads((tmp_path / "sum" / "summary.json").read_text())
+    assert (summ["passes_heldout"], summ["of"]) == (int(sel["passes_heldout"]), 1)
+    assert "1 of 2: 1.50M" in (tmp_path / "sum" / "summary.md").read_text()
 
 
 @pytest.mark.parametrize("args, message", [
@@ -123,6 +127,7 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     (["select_checkpoint.py", "--checkpoint", "/a.pt", "--heldout-first-seed", "1", "--out", "/tmp/x"],
      "overlaps the selection reset seeds 0-1"),
     (["select_checkpoint.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
+    (["summarize_selections.py", "--selection", "/nope", "--out", "/tmp/x"], "no selection.json in /nope"),
     (["compare_returns.py", "--runs", "/nope", "--reference", "/nope2"], "no progress.csv in /nope"),
     (["curve_peaks.py", "--runs", "/nope"], "no progress.csv at /nope"),
     (["summarize_checks.py", "--check", "/nope.json", "--run", "a", "--group", "g", "--out", "/tmp/x"],
