@@ -4,6 +4,8 @@ A run trained with ``--keep-every`` leaves a checkpoint every N updates.  Each c
 :func:`learned.analysis.check_run` on the *selection* reset seeds; :func:`choose` picks one by the fixed rule
 below; the chosen checkpoint is then checked again on *held-out* reset seeds, and only that verdict counts.
 The rule looks at the selection check alone, so the held-out check is an honest estimate of how the choice does.
+With several selection *stages* (``select_checkpoint.py --stages K``) the candidates that pass one stage's reset
+seeds are checked again on the next stage's; :func:`merge_stages` makes one row of each candidate's stages.
 """
 
 from __future__ import annotations
@@ -26,6 +28,21 @@ def choose(rows: list[dict], walk_omegas) -> int | None:
     return best
 
 
+def merge_stages(rows: list[dict | None]) -> dict:
+    """One candidate's check rows over the selection stages (``None``: a stage it was not checked in, having
+    failed an earlier one) as one row: it passes a bar only if checked and passing in every stage; its per-omega
+    worst-case progress is the minimum over the stages it was checked in; the rest is the first stage's."""
+    done = [r for r in rows if r is not None]
+    out = dict(done[0])
+    out["per_omega"] = {w: {**v, "min_progress": min(r["per_omega"][w]["min_progress"] for r in done)}
+                        for w, v in done[0]["per_omega"].items()}
+    for k in ("walks", "modulates", "rotates", "passes"):
+        out[k] = len(done) == len(rows) and all(r[k] for r in done)
+    out["stage_passes"] = [None if r is None else bool(r["passes"]) for r in rows]
+    out["seeds"] = sum(r["seeds"] for r in done)
+    return out
+
+
 def summary_row(row: dict, walk_omegas) -> dict:
     """The numbers a selection table shows for one check row."""
     trk = row["tracking"]
@@ -34,7 +51,8 @@ def summary_row(row: dict, walk_omegas) -> dict:
             "min_progress": {float(w): row["per_omega"][float(w)]["min_progress"] for w in walk_omegas},
             "worst_progress": worst_progress(row, walk_omegas), "slope": trk.get("slope_vs_cycle"),
             "monotonic": bool(trk.get("monotonic")),
-            **{k: bool(row[k]) for k in ("walks", "modulates", "rotates", "passes")}}
+            **{k: bool(row[k]) for k in ("walks", "modulates", "rotates", "passes")},
+            **({"stage_passes": row["stage_passes"]} if "stage_passes" in row else {})}
 
 
 def selection_plot(candidates: list[dict], chosen: int | None, heldout: dict | None, path: str, title: str,

@@ -55,7 +55,7 @@ def main() -> None:
     from cpgbench.executor import EXECUTORS, make_executor
     from cpgbench.io import atomic_write_json, atomic_write_text
     from learned.analysis import Criteria
-    from learned.selection import RULE, choose, selection_plot, summary_row
+    from learned.selection import RULE, choose, merge_stages, selection_plot, summary_row
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", nargs="+", required=True, help="the candidates (any order; sorted by steps)")
@@ -63,8 +63,12 @@ def main() -> None:
                                                  "(default: the folder above checkpoints/)")
     ap.add_argument("--omegas", type=float, nargs="*", default=default_omegas())
     ap.add_argument("--seeds", type=int, default=2, help="selection reset seeds per omega: 0 .. SEEDS-1")
+    ap.add_argument("--stages", type=int, default=1,
+                    help="selection stages of SEEDS reset seeds each: stage k checks, on reset seeds k*SEEDS .. "
+                         "(k+1)*SEEDS-1, the candidates that passed every earlier stage; the rule then looks at "
+                         "all of them (default 1: reset seeds 0 .. SEEDS-1 only)")
     ap.add_argument("--heldout-first-seed", type=int, default=None,
-                    help="first held-out reset seed (default: SEEDS, the first one not used for the choice)")
+                    help="first held-out reset seed (default: SEEDS*STAGES, the first one not used for the choice)")
     ap.add_argument("--heldout-seeds", type=int, default=None, help="held-out reset seeds per omega (default SEEDS)")
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--min-progress", type=float, default=Criteria.min_progress)
@@ -77,12 +81,14 @@ def main() -> None:
                          "still trains; a later --resume reuses them")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
-    h_first = a.seeds if a.heldout_first_seed is None else a.heldout_first_seed
+    n_sel = a.seeds * a.stages  # selection reset seeds 0 .. n_sel - 1
+    h_first = n_sel if a.heldout_first_seed is None else a.heldout_first_seed
     h_seeds = a.seeds if a.heldout_seeds is None else a.heldout_seeds
-    if a.seeds < 1 or h_seeds < 1:
-        raise CpgbenchError(f"--seeds and --heldout-seeds must be >= 1, got {a.seeds} and {h_seeds}")
-    if h_first < a.seeds:
-        raise CpgbenchError(f"--heldout-first-seed {h_first} overlaps the selection reset seeds 0-{a.seeds - 1}")
+    if a.seeds < 1 or h_seeds < 1 or a.stages < 1:
+        raise CpgbenchError(f"--seeds, --heldout-seeds and --stages must be >= 1, got {a.seeds}, {h_seeds} and "
+                            f"{a.stages}")
+    if h_first < n_sel:
+        raise CpgbenchError(f"--heldout-first-seed {h_first} overlaps the selection reset seeds 0-{n_sel - 1}")
     crit = Criteria(min_progress=a.min_progress, min_slope=a.min_slope)
     ctrls = sorted(((load_controller("learned", p), p) for p in a.checkpoint),  # a bad file fails before any work
                    key=lambda cp: cp[0].timesteps)
@@ -92,10 +98,15 @@ def main() -> None:
         raise CpgbenchError("two candidates have the same number of training steps")
     os.makedirs(os.path.join(a.out, "candidates"), exist_ok=True)
     with make_executor(a.executor, a.workers) as ex:
-        rows = [_checked(c, p, lab, a, crit, 0, a.seeds, ex, a.out) for (c, p), lab in zip(ctrls, labels)]
+        stages = [[_checked(c, p, lab, a, crit, 0, a.seeds, ex, a.out) for (c, p), lab in zip(ctrls, labels)]]
         if a.candidates_only:
-            print(f"checked {len(rows)} candidates into {os.path.join(a.out, 'candidates')}")
+            print(f"checked {len(stages[0])} candidates into {os.path.join(a.out, 'candidates')}")
             return
+        for k in range(1, a.stages):  # only the candidates that passed every earlier stage
+            stages.append([_checked(c, p, f"{lab}-r{k * a.seeds}", a, crit, k * a.seeds, a.seeds, ex, a.out)
+                           if all(st[j] is not None and st[j]["passes"] for st in stages) else None
+                           for j, ((c, p), lab) in enumerate(zip(ctrls, labels))])
+        rows = [merge_stages([st[j] for st in stages]) for j in range(len(ctrls))]
         i = choose(rows, crit.walk_omegas)
         held = None
         if i is not None:
@@ -103,11 +114,13 @@ def main() -> None:
             held = _checked(c, p, f"{labels[i]}-ho", a, crit, h_first, h_seeds, ex, a.out)
     cands = [summary_row(r, crit.walk_omegas) for r in rows]
     held_s = summary_row(held, crit.walk_omegas) if held else None
-    sel = {"command": " ".join(sys.argv), "rule": RULE, "selection_reset_seeds": list(range(a.seeds)),
+    sel = {"command": " ".join(sys.argv), "rule": RULE, "selection_reset_seeds": list(range(n_sel)),
+           "stages": a.stages,
            "heldout_reset_seeds": list(range(h_first, h_first + h_seeds)), "candidates": cands,
            "chosen": None if i is None else labels[i], "heldout": held_s,
            "passes_heldout": bool(held_s and held_s["passes"])}
-    atomic_write_json(os.path.join(a.out, "check.json"), {"command": sel["command"], "runs": rows})
+    checked = [r for st in stages for r in st if r is not None]  # every check row, one label each
+    atomic_write_json(os.path.join(a.out, "check.json"), {"command": sel["command"], "runs": checked})
     atomic_write_json(os.path.join(a.out, "heldout.json"), {"command": sel["command"], "runs": [held] if held else []})
     atomic_write_json(os.path.join(a.out, "selection.json"), sel)
     span = lambda f, n: f"{f}" if n == 1 else f"{f}-{f + n - 1}"  # noqa: E731
@@ -117,7 +130,11 @@ def main() -> None:
                + " / ".join(f"{v:.0f}" for v in held_s["min_progress"].values())
                + f", slope {held_s['slope']:.2f})")
     md = (f"Generated by `python {sel['command']}`\n\nRule: {RULE}.\n\n"
-          f"Selection check (reset seeds {span(0, a.seeds)}):\n\n{markdown(rows, crit.walk_omegas)}\n{verdict}\n"
+          + "".join(f"Selection stage {k + 1} (reset seeds {span(k * a.seeds, a.seeds)}"
+                    + ("" if k == 0 else ", the candidates that passed every earlier stage") + "):\n\n"
+                    + markdown([r for r in st if r is not None], crit.walk_omegas) + "\n"
+                    for k, st in enumerate(stages))
+          + f"{verdict}\n"
           + (f"\nHeld-out check:\n\n{markdown([held], crit.walk_omegas)}" if held else ""))
     atomic_write_text(os.path.join(a.out, "selection.md"), md)
     short = ("nothing passes on the selection reset seeds" if i is None else

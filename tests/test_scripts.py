@@ -87,16 +87,20 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     script(*args, "--candidates-only")
     assert sorted(os.listdir(tmp_path / "candidates")) == ["t-0.000M.json", "t-1.499M.json"]
     assert not (tmp_path / "selection.json").exists()
-    p = script(*args, "--resume")
+    # two selection stages: only the candidate that passed reset seed 0 is checked on reset seed 1
+    p = script(*args, "--resume", "--stages", 2)
     assert p.stdout.count("reused") == 2  # same files, seeds and criteria
     sel = json.loads((tmp_path / "selection.json").read_text())
     assert [c["label"] for c in sel["candidates"]] == ["t-0.000M", "t-1.499M"]  # sorted by training steps
+    assert [c["stage_passes"] for c in sel["candidates"]] == [[False, None], [True, True]]
     assert [c["passes"] for c in sel["candidates"]] == [False, True]
-    assert sel["chosen"] == "t-1.499M" and sel["heldout_reset_seeds"] == [1]
-    assert sel["heldout"]["label"] == "t-1.499M-ho" and sel["heldout"]["first_seed"] == 1
+    assert sel["selection_reset_seeds"] == [0, 1] and sel["heldout_reset_seeds"] == [2]
+    assert sel["chosen"] == "t-1.499M" and os.path.exists(tmp_path / "candidates" / "t-1.499M-r1.json")
+    assert not os.path.exists(tmp_path / "candidates" / "t-0.000M-r1.json")
+    assert sel["heldout"]["label"] == "t-1.499M-ho" and sel["heldout"]["first_seed"] == 2
     assert sel["passes_heldout"] == sel["heldout"]["passes"]
     held = json.loads((tmp_path / "heldout.json").read_text())["runs"][0]
-    assert {r["seed"] for r in csv.DictReader(open(tmp_path / "eval_t-1.499M-ho.csv"))} == {"1"}
+    assert {r["seed"] for r in csv.DictReader(open(tmp_path / "eval_t-1.499M-ho.csv"))} == {"2"}
     assert held["label"] == "t-1.499M-ho"
     for f in ("selection.md", "selection.png", "check.json", "candidates/t-0.000M.json"):
         assert (tmp_path / f).exists()
@@ -126,6 +130,8 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
      "multiple of --checkpoint-every"),
     (["select_checkpoint.py", "--checkpoint", "/a.pt", "--heldout-first-seed", "1", "--out", "/tmp/x"],
      "overlaps the selection reset seeds 0-1"),
+    (["select_checkpoint.py", "--checkpoint", "/a.pt", "--stages", "2", "--heldout-first-seed", "3", "--out", "/tmp/x"],
+     "overlaps the selection reset seeds 0-3"),
     (["select_checkpoint.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
     (["summarize_selections.py", "--selection", "/nope", "--out", "/tmp/x"], "no selection.json in /nope"),
     (["compare_returns.py", "--runs", "/nope", "--reference", "/nope2"], "no progress.csv in /nope"),

@@ -1,6 +1,6 @@
 """Checkpoint selection: the rule on hand-made check rows."""
 
-from learned.selection import choose, summary_row, worst_progress
+from learned.selection import choose, merge_stages, summary_row, worst_progress
 
 W = (10.0, 15.0, 20.0, 25.0)
 
@@ -33,3 +33,15 @@ def test_choose_returns_none_when_nothing_passes():
 def test_summary_row_carries_the_verdicts_and_margin():
     s = summary_row(row([900, 600, 700, 800], True, "x"), W)
     assert s["worst_progress"] == 600 and s["passes"] and s["min_progress"][15.0] == 600 and s["label"] == "x"
+
+
+def test_merge_stages_passes_only_through_every_stage_and_takes_the_worst_margin():
+    a, b = row([900, 600, 700, 800], True), row([650, 900, 550, 990], True)
+    m = merge_stages([a, b])
+    assert m["passes"] and m["stage_passes"] == [True, True] and worst_progress(m, W) == 550 and m["seeds"] == 4
+    assert worst_progress(a, W) == 600  # the stage rows are left as they were
+    assert not merge_stages([a, row([900] * 4, False)])["passes"]
+    skipped = merge_stages([row([900] * 4, False), None])  # failed stage 1, not checked in stage 2
+    assert not skipped["passes"] and skipped["stage_passes"] == [False, None]
+    # margins tie over both stages (550 each): the earlier; a candidate skipped in a stage never passes
+    assert choose([merge_stages([a, b]), merge_stages([b, a]), merge_stages([row([2000] * 4, True), None])], W) == 0
