@@ -45,3 +45,31 @@ def test_merge_stages_passes_only_through_every_stage_and_takes_the_worst_margin
     assert not skipped["passes"] and skipped["stage_passes"] == [False, None]
     # margins tie over both stages (550 each): the earlier; a candidate skipped in a stage never passes
     assert choose([merge_stages([a, b]), merge_stages([b, a]), merge_stages([row([2000] * 4, True), None])], W) == 0
+
+
+def test_the_shipped_selections_follow_the_rule():
+    """Each selection in zoo/ablation: the rule applied to its stored check rows picks the stored choice, and
+    the held-out verdict is the stored held-out check's."""
+    import glob
+    import json
+    import os
+
+    root = os.path.join(os.path.dirname(__file__), "..", "zoo", "ablation")
+    paths = sorted(glob.glob(os.path.join(root, "selection*", "*", "selection.json")))
+    assert len(paths) >= 10
+    for p in paths:
+        d = os.path.dirname(p)
+        sel = json.load(open(p))
+        rows = {r["label"]: r for r in json.load(open(os.path.join(d, "check.json")))["runs"]}
+        for r in rows.values():
+            r["per_omega"] = {float(w): v for w, v in r["per_omega"].items()}
+        n = len(sel["selection_reset_seeds"]) // 2
+        labels = [c["label"] for c in sel["candidates"]]
+        suffix = [""] + [f"-r{2 * k}" for k in range(1, n)]
+        merged = [merge_stages([rows.get(lab + s) for s in suffix]) for lab in labels]
+        i = choose(merged, W)
+        assert sel["chosen"] == (None if i is None else labels[i]), p
+        held = json.load(open(os.path.join(d, "heldout.json")))["runs"]
+        assert sel["passes_heldout"] == bool(held and held[0]["passes"]), p
+        if held:
+            assert held[0]["first_seed"] == sel["heldout_reset_seeds"][0] == 2 * n, p
