@@ -3,7 +3,8 @@
 reset seeds, then check the choice on held-out reset seeds: only the held-out verdict counts.  Writes, in OUT:
 candidates/<label>.json (one per candidate, reused by --resume), check.json (the candidates' check rows, the
 format of check_runs.py), heldout.json, selection.json / selection.md (the rule, the table, the choice, the
-held-out verdict), selection.png and each check's eval CSV.
+held-out verdict), selection.png and each check's eval CSV.  With ``--stages K`` the candidates that pass on
+one stage's reset seeds are checked on the next stage's, and the rule looks at every stage.
 
   python scripts/select_checkpoint.py --checkpoint runs/a/checkpoints/step-*.pt --name a --out runs/select-a
 """
@@ -21,7 +22,8 @@ from _cli import default_omegas, load_controller, progress_bar, run  # noqa: E40
 
 def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, ex, out: str) -> dict:
     """The check row of one checkpoint on reset seeds first_seed .. first_seed + seeds - 1, cached as
-    OUT/candidates/<label>.json (reused by --resume when it is of the same file, seeds and criteria)."""
+    OUT/candidates/<label>.json (reused by --resume when it is of the same file, reset seeds, omegas, episode
+    length and criteria)."""
     from dataclasses import asdict
 
     from cpgbench.evaluator import write_csv
@@ -32,8 +34,8 @@ def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, 
     if a.resume and os.path.exists(cache):
         with open(cache) as f:
             row = json.load(f)
-        same = json.loads(json.dumps(asdict(crit)))  # as JSON stores it (tuples as lists)
-        if (row["checkpoint"], row["first_seed"], row["seeds"], row["criteria"]) == (path, first_seed, seeds, same):
+        want = json.loads(json.dumps([path, first_seed, seeds, list(a.omegas), a.steps, asdict(crit)]))  # as stored
+        if [row.get(k) for k in ("checkpoint", "first_seed", "seeds", "omegas", "steps", "criteria")] == want:
             for k in ("per_omega", "gait_maps", "rotation"):  # JSON turned the omega keys into strings
                 row[k] = {float(w): v for w, v in row.get(k, {}).items()}
             print(f"{label}: reused {cache}")
@@ -43,7 +45,8 @@ def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, 
     bar.close()
     write_csv(res.pop("records"), os.path.join(out, f"eval_{label}.csv"))
     res.update(label=label, checkpoint=path, recipe=ctrl.cfg.recipe, oscillator=ctrl.cfg.oscillator,
-               timesteps=ctrl.timesteps, seed=ctrl.cfg.seed, first_seed=first_seed, seeds=seeds)
+               timesteps=ctrl.timesteps, seed=ctrl.cfg.seed, first_seed=first_seed, seeds=seeds,
+               omegas=list(a.omegas), steps=a.steps)
     atomic_write_json(cache, res)
     return res
 
