@@ -187,6 +187,14 @@ def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int =
             **score(per_omega, trk, rot, criteria), "records": recs}
 
 
+def row_from_json(row: dict) -> dict:
+    """A :func:`check_run` row read back from JSON, its per-omega keys floats again (JSON makes them strings)."""
+    for k in ("per_omega", "gait_maps", "rotation", "heading"):
+        if row.get(k):
+            row[k] = {float(w): v for w, v in row[k].items()}
+    return row
+
+
 def score(per_omega: dict, trk: dict, rot: dict, criteria: Criteria) -> dict[str, bool]:
     """The verdicts: walks, modulates, rotates, and passes (all three)."""
     walks = all(w in per_omega and per_omega[w]["min_progress"] >= criteria.min_progress

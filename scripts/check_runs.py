@@ -83,12 +83,27 @@ def group_markdown(rows: list[dict], groups: list[str], walk_omegas) -> str:
     return "\n".join(lines) + "\n"
 
 
+def check_row(ctrl, path: str, label: str, omegas, seeds: int, crit, steps: int, ex, out: str,
+              first_seed: int = 0, extra: dict | None = None) -> dict:
+    """``learned.analysis.check_run`` of one checkpoint with a progress bar, its records written to
+    OUT/eval_<label>.csv; the row names the run (label, checkpoint, recipe, form, steps, seed, ``extra``)."""
+    from cpgbench.evaluator import write_csv
+    from learned.analysis import check_run
+
+    bar, cb = progress_bar(len(set(omegas) | set(crit.walk_omegas)) * seeds, f"check {label}")
+    res = check_run(ctrl, omegas, seeds, crit, steps, executor=ex, progress=cb, first_seed=first_seed)
+    bar.close()
+    write_csv(res.pop("records"), os.path.join(out, f"eval_{label}.csv"))
+    res.update(label=label, checkpoint=path, recipe=ctrl.cfg.recipe, oscillator=ctrl.cfg.oscillator,
+               timesteps=ctrl.timesteps, seed=ctrl.cfg.seed, **(extra or {}))
+    return res
+
+
 def main() -> None:
     from cpgbench.errors import CpgbenchError
-    from cpgbench.evaluator import write_csv
     from cpgbench.executor import EXECUTORS, make_executor
     from cpgbench.io import atomic_write_json, atomic_write_text
-    from learned.analysis import Criteria, check_run, conditioning_swap, heading_information
+    from learned.analysis import Criteria, conditioning_swap, heading_information
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", nargs="+", required=True)
@@ -127,19 +142,13 @@ def main() -> None:
     rows = []
     with make_executor(a.executor, a.workers) as ex:
         for label, path, ctrl in zip(labels, a.checkpoint, ctrls):
-            n = len(set(a.omegas) | set(crit.walk_omegas)) * a.seeds
-            bar, cb = progress_bar(n, f"check {label}")
-            res = check_run(ctrl, a.omegas, a.seeds, crit, a.steps, executor=ex, progress=cb, first_seed=a.first_seed)
-            bar.close()
-            write_csv(res.pop("records"), os.path.join(a.out, f"eval_{label}.csv"))
+            res = check_row(ctrl, path, label, a.omegas, a.seeds, crit, a.steps, ex, a.out, a.first_seed)
             if a.heading and ctrl.cfg.recipe == "clock" and ctrl.agent.rep is not None:
                 res["heading"] = {w: heading_information(ctrl, w, a.steps) for w in crit.walk_omegas}
             if (a.swap and ctrl.cfg.recipe == "clock" and ctrl.agent.rep is not None
                     and not ctrl.cfg.policy_omega_fixed):  # a fixed policy omega: no conditioning to swap
                 untrained = [w for w in crit.walk_omegas if w not in ctrl.trained_omegas]
                 res["swap"] = conditioning_swap(ctrl, untrained, reset_seeds, a.steps, executor=ex)
-            res.update(label=label, checkpoint=path, recipe=ctrl.cfg.recipe, oscillator=ctrl.cfg.oscillator,
-                       timesteps=ctrl.timesteps, seed=ctrl.cfg.seed)
             rows.append(res)
             print(f"{label}: walks={res['walks']} modulates={res['modulates']} rotates={res['rotates']} "
                   f"slope={res['tracking']['slope_vs_cycle']:.3f}")

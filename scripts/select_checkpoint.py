@@ -17,7 +17,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import default_omegas, load_controller, progress_bar, run  # noqa: E402
+from _cli import default_omegas, load_controller, run  # noqa: E402
 
 
 def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, ex, out: str) -> dict:
@@ -26,9 +26,10 @@ def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, 
     length and criteria)."""
     from dataclasses import asdict
 
-    from cpgbench.evaluator import write_csv
+    from check_runs import check_row
+
     from cpgbench.io import atomic_write_json
-    from learned.analysis import check_run
+    from learned.analysis import row_from_json
 
     cache = os.path.join(out, "candidates", f"{label}.json")
     if a.resume and os.path.exists(cache):
@@ -36,17 +37,10 @@ def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, 
             row = json.load(f)
         want = json.loads(json.dumps([path, first_seed, seeds, list(a.omegas), a.steps, asdict(crit)]))  # as stored
         if [row.get(k) for k in ("checkpoint", "first_seed", "seeds", "omegas", "steps", "criteria")] == want:
-            for k in ("per_omega", "gait_maps", "rotation"):  # JSON turned the omega keys into strings
-                row[k] = {float(w): v for w, v in row.get(k, {}).items()}
             print(f"{label}: reused {cache}")
-            return row
-    bar, cb = progress_bar(len(set(a.omegas) | set(crit.walk_omegas)) * seeds, f"check {label}")
-    res = check_run(ctrl, a.omegas, seeds, crit, a.steps, executor=ex, progress=cb, first_seed=first_seed)
-    bar.close()
-    write_csv(res.pop("records"), os.path.join(out, f"eval_{label}.csv"))
-    res.update(label=label, checkpoint=path, recipe=ctrl.cfg.recipe, oscillator=ctrl.cfg.oscillator,
-               timesteps=ctrl.timesteps, seed=ctrl.cfg.seed, first_seed=first_seed, seeds=seeds,
-               omegas=list(a.omegas), steps=a.steps)
+            return row_from_json(row)
+    res = check_row(ctrl, path, label, a.omegas, seeds, crit, a.steps, ex, out, first_seed,
+                    {"first_seed": first_seed, "seeds": seeds, "omegas": list(a.omegas), "steps": a.steps})
     atomic_write_json(cache, res)
     return res
 
@@ -105,9 +99,9 @@ def main() -> None:
         if a.candidates_only:
             print(f"checked {len(stages[0])} candidates into {os.path.join(a.out, 'candidates')}")
             return
-        for k in range(1, a.stages):  # only the candidates that passed every earlier stage
+        for k in range(1, a.stages):  # the candidates that passed the last stage, so every earlier one
             stages.append([_checked(c, p, f"{lab}-r{k * a.seeds}", a, crit, k * a.seeds, a.seeds, ex, a.out)
-                           if all(st[j] is not None and st[j]["passes"] for st in stages) else None
+                           if stages[-1][j] is not None and stages[-1][j]["passes"] else None
                            for j, ((c, p), lab) in enumerate(zip(ctrls, labels))])
         rows = [merge_stages([st[j] for st in stages]) for j in range(len(ctrls))]
         i = choose(rows, crit.walk_omegas)

@@ -22,6 +22,7 @@ def load_rows(paths: list[str]) -> tuple[dict[str, dict], list[str]]:
     """Run rows by label from check.json files (per-omega keys back to floats), and each file's command; a label
     in two files is an error (which one is meant would be a guess)."""
     from cpgbench.errors import CpgbenchError
+    from learned.analysis import row_from_json
 
     rows, commands, source = {}, [], {}
     for p in paths:
@@ -31,10 +32,7 @@ def load_rows(paths: list[str]) -> tuple[dict[str, dict], list[str]]:
             d = json.load(f)
         commands.append(d.get("command", ""))
         for r in d["runs"]:
-            r["per_omega"] = {float(w): v for w, v in r["per_omega"].items()}
-            r["gait_maps"] = {float(w): v for w, v in r.get("gait_maps", {}).items()}
-            if r.get("heading"):
-                r["heading"] = {float(w): v for w, v in r["heading"].items()}
+            row_from_json(r)
             if r["label"] in rows:
                 raise CpgbenchError(f"run label {r['label']!r} is in both {source[r['label']]} and {p}; "
                                     "pass only one of them")

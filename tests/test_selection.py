@@ -1,5 +1,6 @@
 """Checkpoint selection: the rule on hand-made check rows."""
 
+from learned.analysis import row_from_json
 from learned.selection import choose, merge_stages, summary_row, worst_progress
 
 W = (10.0, 15.0, 20.0, 25.0)
@@ -60,9 +61,7 @@ def test_the_shipped_selections_follow_the_rule():
     for p in paths:
         d = os.path.dirname(p)
         sel = json.load(open(p))
-        rows = {r["label"]: r for r in json.load(open(os.path.join(d, "check.json")))["runs"]}
-        for r in rows.values():
-            r["per_omega"] = {float(w): v for w, v in r["per_omega"].items()}
+        rows = {r["label"]: row_from_json(r) for r in json.load(open(os.path.join(d, "check.json")))["runs"]}
         n = len(sel["selection_reset_seeds"]) // 2
         labels = [c["label"] for c in sel["candidates"]]
         suffix = [""] + [f"-r{2 * k}" for k in range(1, n)]
