@@ -20,7 +20,18 @@ RECIPES = ("thesis", "warmup-floor", "clock")
 # so at an untrained omega it is an input the policy never saw (measured: check_runs.py --swap); the
 # representation model then shapes the policy through the intrinsic reward only
 POLICY_INPUTS = ("state", "phase", "obs", "obs-clock")
-DEFAULT_RECIPE = "clock"  # the scripts' default: the recipe that walks and modulates (README, issue 6)
+# The scripts' recipes: the config's own (RECIPES) and presets, each a config recipe plus fixed settings.
+# "clock-fixed" (issue 6) is the clock recipe as the fixed-25 arm that passed 4 of 6 seeds with checkpoint selection
+# ran it (sessions 16-17: 1.5e6 steps with the ramp over 20-60 % of the run, then resumed to 2e6): 2e6 steps with the
+# intrinsic term ramped in over 0.3M-0.9M steps (15-45 %), and, for the CVAE, the policy's encoding conditioned on
+# the top trained omega (policy_omega_fixed; 25 for {10, 25}); train_learned.py also keeps every third checkpoint
+# (PRESET_KEEP_CHECKPOINTS) for scripts/select_checkpoint.py.  A preset's config says its config recipe ("clock"),
+# so `--recipe clock` and every checkpoint keep the meaning they had.
+PRESETS = {"clock-fixed": ("clock", {"timesteps": 2_000_000, "warmup_start": 0.15, "warmup_end": 0.45})}
+PRESET_KEEP_CHECKPOINTS = {"clock-fixed": 3}  # keep every Nth checkpoint: --keep-every N * --checkpoint-every
+PRESET_FIXED_OMEGA = ("clock-fixed",)  # presets whose CVAE policy's encoding is conditioned on the top omega
+SCRIPT_RECIPES = RECIPES + tuple(PRESETS)
+DEFAULT_RECIPE = "clock-fixed"  # the scripts' default: the procedure that walks and modulates (README, issue 6)
 # What a non-thesis recipe changes besides its own mechanism: omega read as the cycle's angular frequency
 # (the thesis reads Eq. 2.1 so) and beta applied to the normalized intrinsic term.  `thesis` is Table 4.2.
 RECIPE_DEFAULTS = {"thesis": {}, "warmup-floor": {"oscillator": "angular", "beta": 1.0},
@@ -180,15 +191,23 @@ class TrainConfig:
 
 def table_defaults(env_id: str, variant: str, recipe: str = "thesis", **overrides) -> TrainConfig:
     """A config with Table 4.2's timesteps, beta and lambda for (env, variant) — MLP uses the CVAE budget —
-    then the recipe's own defaults (:data:`RECIPE_DEFAULTS`), then ``overrides``.  The recipes shape the
+    then the recipe's own defaults (:data:`RECIPE_DEFAULTS`), a preset's settings (:data:`PRESETS`), then
+    ``overrides``; a fixed-omega preset then conditions the CVAE policy's encoding on the top trained omega unless
+    ``overrides`` sets ``policy_omega_fixed``.  The recipes shape the
     representation model's terms, so the MLP (plain PPO, none of them) always gets ``recipe="thesis"``."""
     robot_spec(env_id)
-    if recipe not in RECIPES:
-        raise CpgbenchError(f"unknown recipe {recipe!r}; choose one of {', '.join(RECIPES)}")
+    if recipe not in SCRIPT_RECIPES:
+        raise CpgbenchError(f"unknown recipe {recipe!r}; choose one of {', '.join(SCRIPT_RECIPES)}")
     if variant not in VARIANTS:
         raise CpgbenchError(f"unknown variant {variant!r}; choose one of {', '.join(VARIANTS)}")
     steps, beta, lam = TABLE_4_2[(env_id, "cvae" if variant == "mlp" else variant)]
+    preset = recipe
+    recipe, fixed = PRESETS.get(recipe, (recipe, {}))
     if variant == "mlp":
-        recipe = "thesis"
+        recipe, fixed, preset = "thesis", {}, "thesis"
     base = TrainConfig(env_id=env_id, variant=variant, timesteps=steps, beta=beta, lam=lam, recipe=recipe)
-    return replace(base, **{**RECIPE_DEFAULTS[recipe], **overrides})
+    cfg = replace(base, **{**RECIPE_DEFAULTS[recipe], **fixed, **overrides})
+    if (preset in PRESET_FIXED_OMEGA and variant == "cvae" and "policy_omega_fixed" not in overrides
+            and cfg.policy_input != "obs-clock"):
+        cfg = replace(cfg, policy_omega_fixed=cfg.omega_bounds[1])
+    return cfg

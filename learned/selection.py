@@ -10,8 +10,28 @@ seeds are checked again on the next stage's; :func:`merge_stages` makes one row 
 
 from __future__ import annotations
 
+import os
+
 RULE = ("among the candidates that pass every bar on the selection reset seeds, the one with the largest "
         "worst-case progress over the walk omegas (ties: the earliest); when none passes, none is chosen")
+
+
+DEFAULT_CANDIDATES = 6  # the last 6 kept checkpoints: with --recipe clock-fixed, 1.47M..2.0M steps of 2e6
+
+
+def kept_candidates(run_dir: str, last: int = DEFAULT_CANDIDATES) -> list[str]:
+    """The last ``last`` checkpoints a run kept (``train_learned.py --keep-every``: RUN/checkpoints/step-<steps>.pt,
+    the 9-digit step count orders the names), oldest first; a one-line error when the run kept none."""
+    from cpgbench.errors import CpgbenchError
+
+    if last < 1:
+        raise CpgbenchError(f"--last must be >= 1, got {last}")
+    folder = os.path.join(run_dir, "checkpoints")
+    names = sorted(f for f in os.listdir(folder) if f.startswith("step-") and f.endswith(".pt")) \
+        if os.path.isdir(folder) else []
+    if not names:
+        raise CpgbenchError(f"{run_dir} kept no checkpoints (no {folder}/step-*.pt): train it with --keep-every")
+    return [os.path.join(folder, f) for f in names[-last:]]
 
 
 def worst_progress(row: dict, walk_omegas) -> float:

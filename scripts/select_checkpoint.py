@@ -4,8 +4,9 @@ reset seeds, then check the choice on held-out reset seeds: only the held-out ve
 candidates/<label>.json (one per candidate, reused by --resume), check.json (the candidates' check rows, the
 format of check_runs.py), heldout.json, selection.json / selection.md (the rule, the table, the choice, the
 held-out verdict), selection.png and each check's eval CSV.  With ``--stages K`` the candidates that pass on
-one stage's reset seeds are checked on the next stage's, and the rule looks at every stage.
+one stage's reset seeds are checked on the next stage's, and the rule looks at every stage (default 2 stages).
 
+  python scripts/select_checkpoint.py --run runs/a --out runs/select-a     # the last 6 kept checkpoints
   python scripts/select_checkpoint.py --checkpoint runs/a/checkpoints/step-*.pt --name a --out runs/select-a
 """
 
@@ -52,18 +53,32 @@ def main() -> None:
     from cpgbench.executor import EXECUTORS, make_executor
     from cpgbench.io import atomic_write_json, atomic_write_text
     from learned.analysis import Criteria
-    from learned.selection import RULE, choose, merge_stages, selection_plot, summary_row
+    from learned.selection import (
+        DEFAULT_CANDIDATES,
+        RULE,
+        choose,
+        kept_candidates,
+        merge_stages,
+        selection_plot,
+        summary_row,
+    )
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--checkpoint", nargs="+", required=True, help="the candidates (any order; sorted by steps)")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--run", default=None, help="a run folder: the candidates are its last --last kept checkpoints")
+    src.add_argument("--checkpoint", nargs="+", help="the candidates (any order; sorted by steps)")
+    ap.add_argument("--last", type=int, default=DEFAULT_CANDIDATES,
+                    help=f"with --run: how many of the last kept checkpoints are candidates (default "
+                         f"{DEFAULT_CANDIDATES})")
     ap.add_argument("--name", default=None, help="the run's name, prefix of each candidate's label "
                                                  "(default: the folder above checkpoints/)")
     ap.add_argument("--omegas", type=float, nargs="*", default=default_omegas())
     ap.add_argument("--seeds", type=int, default=2, help="selection reset seeds per omega: 0 .. SEEDS-1")
-    ap.add_argument("--stages", type=int, default=1,
+    ap.add_argument("--stages", type=int, default=2,
                     help="selection stages of SEEDS reset seeds each: stage k checks, on reset seeds k*SEEDS .. "
                          "(k+1)*SEEDS-1, the candidates that passed every earlier stage; the rule then looks at "
-                         "all of them (default 1: reset seeds 0 .. SEEDS-1 only)")
+                         "all of them (default 2: reset seeds 0 .. 2*SEEDS-1, issue 6's procedure; 1 = session "
+                         "17's first protocol)")
     ap.add_argument("--heldout-first-seed", type=int, default=None,
                     help="first held-out reset seed (default: SEEDS*STAGES, the first one not used for the choice)")
     ap.add_argument("--heldout-seeds", type=int, default=None, help="held-out reset seeds per omega (default SEEDS)")
@@ -87,6 +102,8 @@ def main() -> None:
     if h_first < n_sel:
         raise CpgbenchError(f"--heldout-first-seed {h_first} overlaps the selection reset seeds 0-{n_sel - 1}")
     crit = Criteria(min_progress=a.min_progress, min_slope=a.min_slope)
+    if a.run is not None:
+        a.checkpoint = kept_candidates(a.run, a.last)
     ctrls = sorted(((load_controller("learned", p), p) for p in a.checkpoint),  # a bad file fails before any work
                    key=lambda cp: cp[0].timesteps)
     name = a.name or os.path.basename(os.path.dirname(os.path.dirname(os.path.abspath(a.checkpoint[0]))))

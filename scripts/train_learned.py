@@ -13,7 +13,15 @@ from _cli import run  # noqa: E402
 
 def main() -> None:
     from cpgbench.envs import SUPPORTED_ENVS
-    from learned.config import DEFAULT_RECIPE, POLICY_INPUTS, RECIPES, VARIANTS, TrainConfig, table_defaults
+    from learned.config import (
+        DEFAULT_RECIPE,
+        POLICY_INPUTS,
+        PRESET_KEEP_CHECKPOINTS,
+        SCRIPT_RECIPES,
+        VARIANTS,
+        TrainConfig,
+        table_defaults,
+    )
     from learned.trainer import check_keep_every, train
 
     d = TrainConfig()
@@ -23,7 +31,7 @@ def main() -> None:
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--omegas", type=float, nargs="*", default=None, help="discrete uniform p(omega)")
     g.add_argument("--omega-range", type=float, nargs=2, default=None, metavar=("LO", "HI"))
-    ap.add_argument("--timesteps", type=int, default=None, help="default: Table 4.2")
+    ap.add_argument("--timesteps", type=int, default=None, help="default: Table 4.2 (2e6 with --recipe clock-fixed)")
     ap.add_argument("--beta", type=float, default=None,
                     help="default: Table 4.2 with --recipe thesis, 1.0 (on the normalized term) otherwise")
     ap.add_argument("--lam", type=float, default=None, help="default: Table 4.2")
@@ -31,12 +39,15 @@ def main() -> None:
     ap.add_argument("--oscillator", choices=["thesis", "angular"], default=None,
                     help="Eq. 2.1 as printed or omega as angular frequency (default: thesis with --recipe thesis, "
                          "angular otherwise)")
-    ap.add_argument("--recipe", choices=RECIPES, default=DEFAULT_RECIPE,
-                    help="thesis: as printed (Table 4.2); clock (default): see README 'The learned family'")
+    ap.add_argument("--recipe", choices=SCRIPT_RECIPES, default=DEFAULT_RECIPE,
+                    help="thesis: as printed (Table 4.2); clock: see README 'The learned family'; clock-fixed "
+                         "(default): clock, 2e6 steps, ramp over 15-45 %% of the run, the CVAE policy's encoding at "
+                         "the top trained omega, every third checkpoint kept (README 'The default procedure')")
     ap.add_argument("--lr", type=float, default=d.lr)
-    ap.add_argument("--warmup", type=float, nargs=2, default=(d.warmup_start, d.warmup_end), metavar=("START", "END"),
+    ap.add_argument("--warmup", type=float, nargs=2, default=None, metavar=("START", "END"),
                     help="non-thesis recipes: ramp the intrinsic term in over these fractions of the run "
-                         "(END <= START: no ramp)")
+                         f"(END <= START: no ramp; default {d.warmup_start} {d.warmup_end}, 0.15 0.45 with "
+                         "clock-fixed)")
     ap.add_argument("--no-intrinsic-norm", action="store_true",
                     help="non-thesis recipes: use the raw -beta * d2 of Eq. 3.5 (ablation)")
     ap.add_argument("--policy-input", choices=POLICY_INPUTS, default=d.policy_input,
@@ -59,18 +70,20 @@ def main() -> None:
     ap.add_argument("--policy-omega-jitter", type=float, default=d.policy_omega_jitter, metavar="J",
                     help="CVAE, clock recipe: in training, condition the encoding the policy is given on omega + "
                          "U(-J, J), drawn per episode (the clock, rewards and ELBO keep omega; 0 = off)")
-    ap.add_argument("--policy-omega-fixed", type=float, default=d.policy_omega_fixed, metavar="W",
+    ap.add_argument("--policy-omega-fixed", type=float, default=None, metavar="W",
                     help="CVAE, clock recipe: condition the encoding the policy is given on W at every omega, in "
-                         "training and evaluation (the clock, rewards and ELBO keep omega; 0 = off)")
+                         "training and evaluation (the clock, rewards and ELBO keep omega; 0 = off, the default; "
+                         "clock-fixed: the top trained omega)")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
     ap.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
-    ap.add_argument("--keep-every", type=int, default=0, metavar="N",
+    ap.add_argument("--keep-every", type=int, default=None, metavar="N",
                     help="also keep a copy of every Nth update's checkpoint and of the last one in "
                          "OUT/checkpoints/step-<timesteps>.pt, to choose from afterwards "
                          "(scripts/select_checkpoint.py); "
-                         "a multiple of --checkpoint-every; 0 = keep only the last")
+                         "a multiple of --checkpoint-every; 0 = keep only the last (the default; clock-fixed: "
+                         "3 x --checkpoint-every)")
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--seeds", type=int, nargs="+", default=None,
                     help="train one run per seed in parallel on --executor, into OUT/seed<k>, and summarize")
@@ -82,11 +95,15 @@ def main() -> None:
     a = ap.parse_args()
     over = {"sigma_o": a.sigma_o, "lr": a.lr, "n_steps": a.n_steps,
             "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed,
-            "warmup_start": a.warmup[0], "warmup_end": a.warmup[1], "intrinsic_norm": not a.no_intrinsic_norm,
+            "intrinsic_norm": not a.no_intrinsic_norm,
             "policy_input": a.policy_input, "target_angle": a.target_angle,
             "init_log_std": a.init_log_std, "anneal_lr": a.anneal_lr,
             "beta_target": a.beta_target, "beta_rate": a.beta_rate,
-            "policy_omega_jitter": a.policy_omega_jitter, "policy_omega_fixed": a.policy_omega_fixed}
+            "policy_omega_jitter": a.policy_omega_jitter}
+    if a.warmup is not None:
+        over.update(warmup_start=a.warmup[0], warmup_end=a.warmup[1])
+    if a.policy_omega_fixed is not None:
+        over["policy_omega_fixed"] = a.policy_omega_fixed
     if a.omega_range is not None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:
@@ -95,6 +112,8 @@ def main() -> None:
         if getattr(a, k) is not None:
             over[k] = getattr(a, k)
     cfg = table_defaults(a.env, a.variant, a.recipe, **over)
+    if a.keep_every is None:
+        a.keep_every = PRESET_KEEP_CHECKPOINTS.get(a.recipe, 0) * cfg.checkpoint_every if a.variant != "mlp" else 0
     check_keep_every(a.keep_every, cfg.checkpoint_every)  # before any seed starts
     out = a.out or os.path.join("runs", f"{a.env.split('Bullet')[0].lower()}-{a.variant}-s{a.seed}")
     if a.seeds:

@@ -100,6 +100,30 @@ def test_recipe_defaults_keep_table_4_2_for_the_thesis_recipe():
         TrainConfig(variant="mlp", recipe="clock")
 
 
+def test_the_clock_fixed_preset_is_the_clock_recipe_with_the_fixed_arms_settings():
+    """The scripts' default: recipe clock, 2e6 steps, the ramp over 0.3M-0.9M steps, the CVAE policy's encoding
+    at the top trained omega; `clock` alone keeps its meaning (old commands and checkpoints)."""
+    f = table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed")
+    c = table_defaults("AntBulletEnv-v0", "cvae", "clock")
+    assert f.recipe == "clock" and (f.timesteps, f.warmup_start, f.warmup_end) == (2_000_000, 0.15, 0.45)
+    assert f.warmup_start * f.timesteps == 300_000 and f.warmup_end * f.timesteps == 900_000
+    assert f.policy_omega_fixed == 25.0 and c.policy_omega_fixed == 0.0
+    assert (c.timesteps, c.warmup_start, c.warmup_end) == (3_000_000, 0.2, 0.6)
+    assert {k for k in f.to_dict() if f.to_dict()[k] != c.to_dict()[k]} == {
+        "timesteps", "warmup_start", "warmup_end", "policy_omega_fixed"}
+    assert table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed", omegas=(10.0, 15.0)).policy_omega_fixed == 15.0
+    assert table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed", omegas=(),
+                          omega_range=(8.0, 20.0)).policy_omega_fixed == 20.0
+    assert table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed", policy_omega_fixed=0.0).policy_omega_fixed == 0
+    # the VAE's encoder ignores omega, and the obs-clock input has no encoding: no fixed omega for either
+    assert table_defaults("AntBulletEnv-v0", "vae", "clock-fixed").policy_omega_fixed == 0.0
+    assert table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed", policy_input="obs-clock").policy_omega_fixed == 0
+    m = table_defaults("AntBulletEnv-v0", "mlp", "clock-fixed")
+    assert (m.recipe, m.timesteps) == ("thesis", 3_000_000)
+    with pytest.raises(CpgbenchError, match="unknown recipe"):
+        TrainConfig(recipe="clock-fixed")  # a preset is the scripts' name; a config holds its recipe
+
+
 def test_intrinsic_weight_ramp_and_its_ablation():
     ramp = TrainConfig(recipe="clock", warmup_start=0.2, warmup_end=0.6)
     assert [intrinsic_weight(ramp, p) for p in (0.0, 0.2, 0.4, 0.6, 0.9)] == pytest.approx([0, 0, 0.5, 1, 1])

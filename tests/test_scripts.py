@@ -128,8 +128,11 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     (["train_learned.py", "--keep-every", "15", "--out", "/tmp/x"], "multiple of --checkpoint-every"),
     (["train_learned.py", "--keep-every", "15", "--seeds", "0", "1", "--out", "/tmp/x"],
      "multiple of --checkpoint-every"),
-    (["select_checkpoint.py", "--checkpoint", "/a.pt", "--heldout-first-seed", "1", "--out", "/tmp/x"],
+    (["select_checkpoint.py", "--checkpoint", "/a.pt", "--stages", "1", "--heldout-first-seed", "1", "--out", "/tmp/x"],
      "overlaps the selection reset seeds 0-1"),
+    (["select_checkpoint.py", "--checkpoint", "/a.pt", "--heldout-first-seed", "3", "--out", "/tmp/x"],
+     "overlaps the selection reset seeds 0-3"),  # two stages by default
+    (["select_checkpoint.py", "--run", "/nope", "--out", "/tmp/x"], "kept no checkpoints"),
     (["select_checkpoint.py", "--checkpoint", "/a.pt", "--stages", "2", "--heldout-first-seed", "3", "--out", "/tmp/x"],
      "overlaps the selection reset seeds 0-3"),
     (["select_checkpoint.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
@@ -160,3 +163,20 @@ def test_train_learned_mlp_with_the_default_recipe(tmp_path):
            "--workers", 0, "--out", tmp_path)
     cfg = torch.load(tmp_path / "checkpoint.pt", weights_only=True)["config"]
     assert (cfg["variant"], cfg["recipe"]) == ("mlp", "thesis")
+    assert not (tmp_path / "checkpoints").exists()  # the preset keeps checkpoints for the representation family
+
+
+def test_train_learned_default_is_the_clock_fixed_procedure(tmp_path):
+    """No --recipe: the clock recipe, the CVAE policy's encoding at the top trained omega, every third checkpoint
+    kept, and select_checkpoint.py --run takes the last kept ones as candidates."""
+    import torch
+
+    from learned.selection import kept_candidates
+
+    script("train_learned.py", "--timesteps", 384, "--num-envs", 2, "--n-steps", 64, "--checkpoint-every", 1,
+           "--workers", 0, "--out", tmp_path)
+    cfg = torch.load(tmp_path / "checkpoint.pt", weights_only=True)["config"]
+    assert (cfg["recipe"], cfg["policy_omega_fixed"], cfg["warmup_start"], cfg["warmup_end"]) == (
+        "clock", 25.0, 0.15, 0.45)
+    assert sorted(os.listdir(tmp_path / "checkpoints")) == ["step-000000384.pt"]  # the 3rd update = the last
+    assert kept_candidates(str(tmp_path)) == [str(tmp_path / "checkpoints" / "step-000000384.pt")]

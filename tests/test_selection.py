@@ -1,7 +1,12 @@
 """Checkpoint selection: the rule on hand-made check rows."""
 
+import os
+
+import pytest
+
+from cpgbench.errors import CpgbenchError
 from learned.analysis import row_from_json
-from learned.selection import choose, merge_stages, summary_row, worst_progress
+from learned.selection import choose, kept_candidates, merge_stages, summary_row, worst_progress
 
 W = (10.0, 15.0, 20.0, 25.0)
 
@@ -72,3 +77,17 @@ def test_the_shipped_selections_follow_the_rule():
         assert sel["passes_heldout"] == bool(held and held[0]["passes"]), p
         if held:
             assert held[0]["first_seed"] == sel["heldout_reset_seeds"][0] == 2 * n, p
+
+
+def test_kept_candidates_are_the_last_kept_checkpoints_in_step_order(tmp_path):
+    (tmp_path / "checkpoints").mkdir()
+    for steps in (1_999_000, 122_880, 1_474_560, 245_760):
+        (tmp_path / "checkpoints" / f"step-{steps:09d}.pt").write_bytes(b"")
+    (tmp_path / "checkpoints" / "notes.txt").write_text("")
+    got = [os.path.basename(p) for p in kept_candidates(str(tmp_path), last=3)]
+    assert got == ["step-000245760.pt", "step-001474560.pt", "step-001999000.pt"]
+    assert len(kept_candidates(str(tmp_path), last=10)) == 4
+    with pytest.raises(CpgbenchError, match="kept no checkpoints"):
+        kept_candidates(str(tmp_path / "nope"))
+    with pytest.raises(CpgbenchError, match="--last must be"):
+        kept_candidates(str(tmp_path), last=0)
