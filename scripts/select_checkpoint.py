@@ -132,7 +132,8 @@ def main() -> None:
            "stages": a.stages,
            "heldout_reset_seeds": list(range(h_first, h_first + h_seeds)), "candidates": cands,
            "chosen": None if i is None else labels[i], "heldout": held_s,
-           "passes_heldout": bool(held_s and held_s["passes"])}
+           "passes_heldout": bool(held_s and held_s["passes"]),
+           "configs": {lab: c.cfg.to_dict() for (c, _), lab in zip(ctrls, labels)}}  # each candidate's TrainConfig
     checked = [r for st in stages for r in st if r is not None]  # every check row, one label each
     atomic_write_json(os.path.join(a.out, "check.json"), {"command": sel["command"], "runs": checked})
     atomic_write_json(os.path.join(a.out, "heldout.json"), {"command": sel["command"], "runs": [held] if held else []})

@@ -99,6 +99,7 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     assert not os.path.exists(tmp_path / "candidates" / "t-0.000M-r1.json")
     assert sel["heldout"]["label"] == "t-1.499M-ho" and sel["heldout"]["first_seed"] == 2
     assert sel["passes_heldout"] == sel["heldout"]["passes"]
+    assert sel["configs"]["t-1.499M"]["policy_omega_fixed"] == 25.0 and set(sel["configs"]) == {"t-0.000M", "t-1.499M"}
     held = json.loads((tmp_path / "heldout.json").read_text())["runs"][0]
     assert {r["seed"] for r in csv.DictReader(open(tmp_path / "eval_t-1.499M-ho.csv"))} == {"2"}
     assert held["label"] == "t-1.499M-ho"
