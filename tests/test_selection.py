@@ -91,3 +91,23 @@ def test_kept_candidates_are_the_last_kept_checkpoints_in_step_order(tmp_path):
         kept_candidates(str(tmp_path / "nope"))
     with pytest.raises(CpgbenchError, match="--last must be"):
         kept_candidates(str(tmp_path), last=0)
+
+
+def test_the_default_procedures_runs_trained_with_the_default_config():
+    """zoo/ablation/selection-default: the runs README 'The default procedure' reports were trained with what
+    `train_learned.py` gives without options (the clock-fixed preset), up to the seed and the env workers."""
+    import glob
+    import json
+
+    from learned.config import DEFAULT_RECIPE, TrainConfig, table_defaults
+
+    root = os.path.join(os.path.dirname(__file__), "..", "zoo", "ablation", "selection-default")
+    paths = sorted(glob.glob(os.path.join(root, "*", "selection.json")))
+    assert len(paths) >= 3
+    for p in paths:
+        sel = json.load(open(p))
+        assert len(sel["candidates"]) == 6 and sel["stages"] == 2, p
+        for cfg in sel["configs"].values():
+            stored = TrainConfig.from_dict(cfg)
+            assert stored == table_defaults(stored.env_id, stored.variant, DEFAULT_RECIPE, seed=stored.seed,
+                                            workers=stored.workers), p
