@@ -23,12 +23,15 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--run", required=True, help="the training run's --out folder")
+    ap.add_argument("--checkpoint", default=None,
+                    help="the checkpoint to ship (default RUN/checkpoint.pt, the last; e.g. the one "
+                         "select_checkpoint.py chose from RUN/checkpoints/)")
     ap.add_argument("--name", required=True)
     ap.add_argument("--note", default="")
     a = ap.parse_args()
     dst = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo", a.name)
     os.makedirs(dst, exist_ok=True)
-    ck = export_checkpoint(os.path.join(a.run, "checkpoint.pt"), os.path.join(dst, "checkpoint.pt"))
+    ck = export_checkpoint(a.checkpoint or os.path.join(a.run, "checkpoint.pt"), os.path.join(dst, "checkpoint.pt"))
     for f in ("progress.csv", "curve.png"):
         shutil.copy(os.path.join(a.run, f), os.path.join(dst, f))
     with open(os.path.join(dst, "config.json"), "w") as f:
