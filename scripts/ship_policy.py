@@ -27,9 +27,11 @@ def main() -> None:
                     help="the checkpoint to ship (default RUN/checkpoint.pt, the last; e.g. the one "
                          "select_checkpoint.py chose from RUN/checkpoints/)")
     ap.add_argument("--name", required=True)
+    ap.add_argument("--zoo", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo"),
+                    help="the zoo folder (default: the repo's zoo/)")
     ap.add_argument("--note", default="")
     a = ap.parse_args()
-    dst = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo", a.name)
+    dst = os.path.join(a.zoo, a.name)
     os.makedirs(dst, exist_ok=True)
     ck = export_checkpoint(a.checkpoint or os.path.join(a.run, "checkpoint.pt"), os.path.join(dst, "checkpoint.pt"))
     for f in ("progress.csv", "curve.png"):

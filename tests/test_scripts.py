@@ -167,6 +167,25 @@ def test_train_learned_mlp_with_the_default_recipe(tmp_path):
     assert not (tmp_path / "checkpoints").exists()  # the preset keeps checkpoints for the representation family
 
 
+def test_ship_policy_ships_the_last_or_a_kept_checkpoint(tmp_path):
+    import torch
+
+    run_dir = tmp_path / "run"
+    script("train_learned.py", "--variant", "mlp", "--timesteps", 256, "--num-envs", 2, "--n-steps", 64,
+           "--checkpoint-every", 1, "--keep-every", 1, "--workers", 0, "--out", run_dir)
+    script("ship_policy.py", "--run", run_dir, "--name", "last", "--zoo", tmp_path / "zoo")
+    script("ship_policy.py", "--run", run_dir, "--checkpoint", run_dir / "checkpoints" / "step-000000128.pt",
+           "--name", "kept", "--zoo", tmp_path / "zoo")
+    for name, steps in (("last", 256), ("kept", 128)):
+        prov = json.loads((tmp_path / "zoo" / name / "provenance.json").read_text())
+        ck = torch.load(tmp_path / "zoo" / name / "checkpoint.pt", weights_only=True)
+        assert prov["timesteps"] == ck["timesteps"] == steps and "optimizer" not in ck
+        assert (tmp_path / "zoo" / name / "config.json").exists()
+    p = script("ship_policy.py", "--run", run_dir, "--checkpoint", tmp_path / "nope.pt", "--name", "x",
+               "--zoo", tmp_path / "zoo", ok=False)
+    assert p.returncode == 2 and "not found" in p.stderr and "Traceback" not in p.stderr
+
+
 def test_train_learned_default_is_the_clock_fixed_procedure(tmp_path):
     """No --recipe: the clock recipe, the CVAE policy's encoding at the top trained omega, every third checkpoint
     kept, and select_checkpoint.py --run takes the last kept ones as candidates."""
