@@ -25,11 +25,20 @@ POLICY_INPUTS = ("state", "phase", "obs", "obs-clock")
 # ran it (sessions 16-17: 1.5e6 steps with the ramp over 20-60 % of the run, then resumed to 2e6): 2e6 steps with the
 # intrinsic term ramped in over 0.3M-0.9M steps (15-45 %), and, for the CVAE, the policy's encoding conditioned on
 # the top trained omega (policy_omega_fixed; 25 for {10, 25}); train_learned.py also keeps every third checkpoint
-# (PRESET_KEEP_CHECKPOINTS) for scripts/select_checkpoint.py.  A preset's config says its config recipe ("clock"),
-# so `--recipe clock` and every checkpoint keep the meaning they had.
-PRESETS = {"clock-fixed": ("clock", {"timesteps": 2_000_000, "warmup_start": 0.15, "warmup_end": 0.45})}
-PRESET_KEEP_CHECKPOINTS = {"clock-fixed": 3}  # keep every Nth checkpoint: --keep-every N * --checkpoint-every
-PRESET_FIXED_OMEGA = ("clock-fixed",)  # presets whose CVAE policy's encoding is conditioned on the top omega
+# for scripts/select_checkpoint.py.  A preset's config says its config recipe ("clock"), so `--recipe clock` and
+# every checkpoint keep the meaning they had.
+
+
+@dataclass(frozen=True)
+class Preset:
+    recipe: str  # the config recipe it runs
+    settings: tuple[tuple[str, object], ...]  # config fields it sets
+    fixed_top_omega: bool = False  # the CVAE policy's encoding conditioned on the top trained omega
+    keep_checkpoints: int = 0  # train_learned.py keeps every Nth checkpoint (--keep-every N * --checkpoint-every)
+
+
+PRESETS = {"clock-fixed": Preset("clock", (("timesteps", 2_000_000), ("warmup_start", 0.15), ("warmup_end", 0.45)),
+                                 fixed_top_omega=True, keep_checkpoints=3)}
 SCRIPT_RECIPES = RECIPES + tuple(PRESETS)
 DEFAULT_RECIPE = "clock-fixed"  # the scripts' default: the procedure that walks and modulates (README, issue 6)
 # What a non-thesis recipe changes besides its own mechanism: omega read as the cycle's angular frequency
@@ -201,13 +210,12 @@ def table_defaults(env_id: str, variant: str, recipe: str = "thesis", **override
     if variant not in VARIANTS:
         raise CpgbenchError(f"unknown variant {variant!r}; choose one of {', '.join(VARIANTS)}")
     steps, beta, lam = TABLE_4_2[(env_id, "cvae" if variant == "mlp" else variant)]
-    preset = recipe
-    recipe, fixed = PRESETS.get(recipe, (recipe, {}))
+    preset = PRESETS.get(recipe, Preset(recipe, ()))
     if variant == "mlp":
-        recipe, fixed, preset = "thesis", {}, "thesis"
-    base = TrainConfig(env_id=env_id, variant=variant, timesteps=steps, beta=beta, lam=lam, recipe=recipe)
-    cfg = replace(base, **{**RECIPE_DEFAULTS[recipe], **fixed, **overrides})
-    if (preset in PRESET_FIXED_OMEGA and variant == "cvae" and "policy_omega_fixed" not in overrides
+        preset = Preset("thesis", ())
+    base = TrainConfig(env_id=env_id, variant=variant, timesteps=steps, beta=beta, lam=lam, recipe=preset.recipe)
+    cfg = replace(base, **{**RECIPE_DEFAULTS[preset.recipe], **dict(preset.settings), **overrides})
+    if (preset.fixed_top_omega and variant == "cvae" and "policy_omega_fixed" not in overrides
             and cfg.policy_input != "obs-clock"):
         cfg = replace(cfg, policy_omega_fixed=cfg.omega_bounds[1])
     return cfg

@@ -16,7 +16,7 @@ def main() -> None:
     from learned.config import (
         DEFAULT_RECIPE,
         POLICY_INPUTS,
-        PRESET_KEEP_CHECKPOINTS,
+        PRESETS,
         SCRIPT_RECIPES,
         VARIANTS,
         TrainConfig,
@@ -113,7 +113,8 @@ def main() -> None:
             over[k] = getattr(a, k)
     cfg = table_defaults(a.env, a.variant, a.recipe, **over)
     if a.keep_every is None:
-        a.keep_every = PRESET_KEEP_CHECKPOINTS.get(a.recipe, 0) * cfg.checkpoint_every if a.variant != "mlp" else 0
+        keep = PRESETS[a.recipe].keep_checkpoints if a.recipe in PRESETS and a.variant != "mlp" else 0
+        a.keep_every = keep * cfg.checkpoint_every
     check_keep_every(a.keep_every, cfg.checkpoint_every)  # before any seed starts
     out = a.out or os.path.join("runs", f"{a.env.split('Bullet')[0].lower()}-{a.variant}-s{a.seed}")
     if a.seeds:
