@@ -218,3 +218,34 @@ def path_summary(x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> dict[str, flo
     return {"distance_y": float(y[-1] - y[0]) if len(y) else 0.0,
             "path_length": float(np.hypot(np.diff(x), np.diff(y)).sum()),
             "net_turn": float(dyaw.sum())}
+
+
+def _spectrum(x, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Angular frequencies (rad/s) and power summed over channels of ``x`` (T x channels, or T), each channel's
+    mean removed and Hann-windowed (so a sinusoid's power stays within about two bins of its frequency)."""
+    dt = _check_dt(dt)
+    x = np.asarray(x, dtype=float)
+    x = x[:, None] if x.ndim == 1 else x
+    if x.ndim != 2 or x.shape[0] < 8 or not np.all(np.isfinite(x)):
+        raise CpgbenchError(f"a spectrum needs a finite T x channels signal with T >= 8, got shape {x.shape}")
+    x = (x - x.mean(axis=0)) * np.hanning(x.shape[0])[:, None]
+    power = (np.abs(np.fft.rfft(x, axis=0)) ** 2).sum(axis=1)
+    return 2 * np.pi * np.fft.rfftfreq(x.shape[0], dt), power
+
+
+def spectral_peak(x, dt: float, min_omega: float = 2.0) -> float:
+    """The angular frequency (rad/s) above ``min_omega`` where ``x``'s power, summed over channels, peaks."""
+    w, p = _spectrum(x, dt)
+    keep = w > min_omega
+    return float(w[keep][np.argmax(p[keep])]) if p[keep].any() else 0.0
+
+
+def spectral_share(x, dt: float, omega: float, half_width: float = 1.0, min_omega: float = 2.0) -> float:
+    """The share of ``x``'s power (summed over channels, frequencies above ``min_omega``) within ``half_width``
+    rad/s of ``omega``: 1 for a signal that moves only at omega, about a^2 / (a^2 + b^2) for a sinusoid of
+    amplitude a at omega beside one of amplitude b elsewhere.  Issue 6 uses it on a policy's actions: how much
+    of the motion is at the clock's frequency, as opposed to how fast a foot steps (the gait's dominant part)."""
+    w, p = _spectrum(x, dt)
+    keep = w > min_omega
+    total = p[keep].sum()
+    return float(p[keep & (np.abs(w - omega) <= half_width)].sum() / total) if total > 0 else 0.0

@@ -5,7 +5,8 @@ encoded states turn at the oscillator's frequency.
 (unwrapped phase over time) and its distance from the limit cycle; ``check_run`` evaluates a checkpoint over
 omega with the shared evaluator and scores it against explicit criteria (a :class:`Criteria`, written beside
 the result).  ``gait_maps`` (clock recipe) measures whether the policy plays one gait at every omega: the mean
-action per clock-phase bin at each omega, and its correlation with the map at each trained omega.  A run is
+action per clock-phase bin at each omega, and its correlation with the map at each trained omega.
+``motion_spectrum`` measures how much of the policy's motion is at the clock's frequency.  A run is
 judged on its own numbers: nothing here knows what the answer should be.
 """
 
@@ -15,6 +16,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from cpgbench import metrics
 from cpgbench.envs import make_env
 from cpgbench.evaluator import evaluate
 from cpgbench.stats import by_omega, tracking
@@ -102,6 +104,26 @@ def gait_maps(ctrl, omegas, steps: int = 600, skip: int = 100, seed: int = 0) ->
             maps[w] = phase_map(np.array(phases), np.array(acts))
     return {w: {f"corr_{t:g}": map_correlation(m, maps[t]) for t in ctrl.trained_omegas if t in maps}
             for w, m in maps.items()}
+
+
+def motion_spectrum(ctrl, omega: float, steps: int = 1000, skip: int = 100, seed: int = 0) -> dict:
+    """One episode at ``omega``: after ``skip`` steps, where the policy's actions and its encoded states s_t have
+    their spectral peak, and what share of their power lies within 1 rad/s of ``cycle_omega`` (issue 6: a policy
+    that keeps one gait for every omega can still put a small part of its motion at the clock's frequency, which
+    an omega-conditioned encoder turns into a full-size rotation).  NaN where the episode is too short."""
+    acts, states = [], []
+    for t, _, _, a in _episode(ctrl, omega, steps, seed):
+        if t >= skip:
+            acts.append(a)
+            if getattr(ctrl, "last_state", None) is not None:
+                states.append(np.array(ctrl.last_state, dtype=float))
+    cyc = float(ctrl.cycle_omega(omega))
+    out = {"omega": float(omega), "cycle_omega": cyc, "steps": len(acts) + skip if acts else 0}
+    for name, x in (("action", acts), ("state", states)):
+        ok = len(x) >= 8
+        out[f"{name}_peak"] = metrics.spectral_peak(np.array(x), DT) if ok else float("nan")
+        out[f"{name}_share_cycle"] = metrics.spectral_share(np.array(x), DT, cyc) if ok else float("nan")
+    return out
 
 
 HEADING = 1  # sin(angle to the walk target) in the stock envs' observation (z, sin, cos, 0.3 v, roll, pitch, ...)

@@ -100,3 +100,21 @@ def test_path_summary_on_a_circle_and_a_line():
     assert s["distance_y"] == pytest.approx(0.0, abs=1e-9)
     line = path_summary(np.arange(5.0), 0.5 * np.arange(5.0), np.full(5, 0.3))
     assert line == pytest.approx({"distance_y": 2.0, "path_length": 4 * np.hypot(1, 0.5), "net_turn": 0.0})
+
+
+def test_spectral_share_and_peak_of_two_sinusoids():
+    # amplitude 2 at 9.3 rad/s on both joints (power 4 + 4) and 1 at 22.86 on one (power 1), plus offsets:
+    # the share at 22.86 is 1 / 9, at 9.3 it is 8 / 9, and the peak is at 9.3
+    t = np.arange(900) * DT
+    x = np.column_stack([2 * np.sin(9.3 * t + 0.3) + np.sin(22.86 * t) + 3.0, 2 * np.cos(9.3 * t) - 0.5])
+    assert metrics.spectral_share(x, DT, 22.86) == pytest.approx(1 / 9, abs=0.005)
+    assert metrics.spectral_share(x, DT, 9.3) == pytest.approx(8 / 9, abs=0.005)
+    assert metrics.spectral_share(x, DT, 15.0) < 0.002
+    assert metrics.spectral_peak(x, DT) == pytest.approx(9.3, abs=2 * np.pi / (900 * DT))
+    assert metrics.spectral_share(np.ones((100, 3)), DT, 10.0) == 0.0  # no motion, no share
+
+
+@pytest.mark.parametrize("bad", [np.zeros(5), np.full((50, 2), np.nan), np.zeros((4, 4, 4))])
+def test_spectrum_rejects_short_or_nonfinite_signals(bad):
+    with pytest.raises(CpgbenchError, match="spectrum"):
+        metrics.spectral_share(bad, DT, 10.0)

@@ -138,6 +138,10 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
      "overlaps the selection reset seeds 0-3"),
     (["select_checkpoint.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
     (["summarize_selections.py", "--selection", "/nope", "--out", "/tmp/x"], "no selection.json in /nope"),
+    (["spectrum.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
+    (["spectrum.py", "--checkpoint", "/a.pt", "--steps", "50", "--out", "/tmp/x"], "--steps >= --skip + 8"),
+    (["spectrum.py", "--checkpoint", "/a.pt", "--omegas", "0", "--out", "/tmp/x"], "omega must be a positive"),
+    (["spectrum.py", "--checkpoint", "/a.pt", "/b.pt", "--group", "g", "--out", "/tmp/x"], "1 groups for 2"),
     (["compare_returns.py", "--runs", "/nope", "--reference", "/nope2"], "no progress.csv in /nope"),
     (["curve_peaks.py", "--runs", "/nope"], "no progress.csv at /nope"),
     (["summarize_checks.py", "--check", "/nope.json", "--run", "a", "--group", "g", "--out", "/tmp/x"],
@@ -200,3 +204,19 @@ def test_train_learned_default_is_the_clock_fixed_procedure(tmp_path):
         "clock", 25.0, 0.15, 0.45)
     assert sorted(os.listdir(tmp_path / "checkpoints")) == ["step-000000384.pt"]  # the 3rd update = the last
     assert kept_candidates(str(tmp_path)) == [str(tmp_path / "checkpoints" / "step-000000384.pt")]
+
+
+@pytest.mark.sim
+def test_spectrum_of_the_shipped_default_policy_is_at_the_clock(tmp_path):
+    """zoo/ant-cvae-default modulates: at an untrained and a trained omega most of its action power lies at
+    cycle_omega and the actions peak there; the script writes its json, csv, md and png."""
+    ck = os.path.join(ROOT, "zoo", "ant-cvae-default", "checkpoint.pt")
+    script("spectrum.py", "--checkpoint", ck, "--label", "default", "--group", "shipped", "--omegas", 15, 25,
+           "--steps", 500, "--out", tmp_path)
+    rows = json.loads((tmp_path / "spectrum.json").read_text())["rows"]
+    assert [r["omega"] for r in rows] == [15.0, 25.0]
+    for r in rows:
+        assert abs(r["action_peak"] - r["cycle_omega"]) < 1.0 and r["action_share_cycle"] > 0.5, r
+        assert r["state_share_cycle"] > 0.8, r
+    assert len(list(csv.DictReader(open(tmp_path / "spectrum.csv")))) == 2
+    assert "| shipped | 1 |" in (tmp_path / "spectrum.md").read_text() and (tmp_path / "spectrum.png").exists()
