@@ -111,3 +111,28 @@ def test_the_default_procedures_runs_trained_with_the_default_config():
             stored = TrainConfig.from_dict(cfg)
             assert stored == table_defaults(stored.env_id, stored.variant, DEFAULT_RECIPE, seed=stored.seed,
                                             workers=stored.workers), p
+
+
+def test_the_runs_continued_to_3_5e6_steps_are_the_default_runs():
+    """zoo/ablation/selection-3.5m*: the default procedure's runs resumed with `--timesteps 3500000`: every
+    candidate's config is the default's but for the step budget (2e6 up to the resume, 3.5e6 after it)."""
+    import dataclasses
+    import glob
+    import json
+
+    from learned.config import DEFAULT_RECIPE, TrainConfig, table_defaults
+
+    root = os.path.join(os.path.dirname(__file__), "..", "zoo", "ablation")
+    paths = sorted(glob.glob(os.path.join(root, "selection-3.5m*", "*", "selection.json")))
+    assert len(paths) >= 6
+    for p in paths:
+        sel = json.load(open(p))
+        budgets = set()
+        for label, cfg in sel["configs"].items():
+            stored = TrainConfig.from_dict(cfg)
+            budgets.add(stored.timesteps)
+            steps = next(c["timesteps"] for c in sel["candidates"] if c["label"] == label)
+            assert stored.timesteps == (2_000_000 if steps <= 2_000_000 else 3_500_000), (p, label)
+            assert dataclasses.replace(stored, timesteps=2_000_000) == table_defaults(
+                stored.env_id, stored.variant, DEFAULT_RECIPE, seed=stored.seed, workers=stored.workers), p
+        assert 3_500_000 in budgets, p
