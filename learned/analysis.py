@@ -106,23 +106,29 @@ def gait_maps(ctrl, omegas, steps: int = 600, skip: int = 100, seed: int = 0) ->
             for w, m in maps.items()}
 
 
+SHARE_HALF_WIDTH = 1.0  # rad/s either side of cycle_omega: ~2.4 frequency bins of a 900-step window at dt 0.0165
+
+
 def motion_spectrum(ctrl, omega: float, steps: int = 1000, skip: int = 100, seed: int = 0) -> dict:
     """One episode at ``omega``: after ``skip`` steps, where the policy's actions and its encoded states s_t have
-    their spectral peak, and what share of their power lies within 1 rad/s of ``cycle_omega`` (issue 6: a policy
-    that keeps one gait for every omega can still put a small part of its motion at the clock's frequency, which
-    an omega-conditioned encoder turns into a full-size rotation).  NaN where the episode is too short."""
-    acts, states = [], []
+    their spectral peak, and what share of their power lies within ``SHARE_HALF_WIDTH`` of ``cycle_omega``
+    (issue 6: a policy that keeps one gait for every omega can still put a small part of its motion at the
+    clock's frequency, which an omega-conditioned encoder turns into a full-size rotation).  NaN where the
+    episode is too short; ``steps`` counts the episode's steps, skipped ones included."""
+    acts, states, n = [], [], 0
     for t, _, _, a in _episode(ctrl, omega, steps, seed):
+        n = t + 1
         if t >= skip:
             acts.append(a)
             if getattr(ctrl, "last_state", None) is not None:
                 states.append(np.array(ctrl.last_state, dtype=float))
     cyc = float(ctrl.cycle_omega(omega))
-    out = {"omega": float(omega), "cycle_omega": cyc, "steps": len(acts) + skip if acts else 0}
+    out = {"omega": float(omega), "cycle_omega": cyc, "steps": n}
     for name, x in (("action", acts), ("state", states)):
         ok = len(x) >= 8
         out[f"{name}_peak"] = metrics.spectral_peak(np.array(x), DT) if ok else float("nan")
-        out[f"{name}_share_cycle"] = metrics.spectral_share(np.array(x), DT, cyc) if ok else float("nan")
+        out[f"{name}_share_cycle"] = (metrics.spectral_share(np.array(x), DT, cyc, SHARE_HALF_WIDTH) if ok
+                                      else float("nan"))
     return out
 
 

@@ -87,7 +87,7 @@ def plot(rows: list[dict], omegas, path: str) -> None:
 def main() -> None:
     from cpgbench.errors import CpgbenchError, check_omegas
     from cpgbench.io import atomic_write_json, atomic_write_text
-    from learned.analysis import motion_spectrum
+    from learned.analysis import SHARE_HALF_WIDTH, motion_spectrum
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", nargs="+", required=True)
@@ -119,7 +119,7 @@ def main() -> None:
             bar.update(1)
             bar.set_postfix(run=label, omega=w, share=f"{r['action_share_cycle']:.2f}")
     bar.close()
-    args = {"omegas": a.omegas, "steps": a.steps, "skip": a.skip, "seed": a.seed, "half_width": 1.0}
+    args = {"omegas": a.omegas, "steps": a.steps, "skip": a.skip, "seed": a.seed, "half_width": SHARE_HALF_WIDTH}
     atomic_write_json(os.path.join(a.out, "spectrum.json"), {"command": " ".join(sys.argv), **args, "rows": rows})
     buf = io.StringIO()
     wr = csv.DictWriter(buf, fieldnames=FIELDS, extrasaction="ignore")
