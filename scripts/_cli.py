@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from collections.abc import Callable
 
@@ -31,6 +32,18 @@ def load_controller(kind: str, path: str | None, env_id: str | None = None, **kw
     from learned.policy import LearnedController
 
     return LearnedController(path, env_id=env_id, **kwargs)
+
+
+def checkpoint_labels(checkpoints: list[str], labels: list[str] | None,
+                      groups: list[str] | None) -> list[str]:
+    """One label per checkpoint (default: its folder's name); a one-line error when ``labels`` or ``groups``
+    (``None``: not given) do not match the checkpoints one for one."""
+    labels = labels or [os.path.basename(os.path.dirname(os.path.abspath(p))) for p in checkpoints]
+    if len(labels) != len(checkpoints):
+        raise CpgbenchError(f"{len(labels)} labels for {len(checkpoints)} checkpoints")
+    if groups is not None and len(groups) != len(checkpoints):
+        raise CpgbenchError(f"{len(groups)} groups for {len(checkpoints)} checkpoints")
+    return labels
 
 
 def default_omegas() -> list[float]:

@@ -14,7 +14,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import default_omegas, load_controller, progress_bar, run  # noqa: E402
+from _cli import checkpoint_labels, default_omegas, load_controller, progress_bar, run  # noqa: E402
 
 
 def _fmt(x: float, spec: str = ".0f") -> str:
@@ -128,11 +128,7 @@ def main() -> None:
     ap.add_argument("--executor", choices=EXECUTORS, default="local")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
-    labels = a.label or [os.path.basename(os.path.dirname(os.path.abspath(p))) for p in a.checkpoint]
-    if len(labels) != len(a.checkpoint):
-        raise CpgbenchError(f"{len(labels)} labels for {len(a.checkpoint)} checkpoints")
-    if a.group is not None and len(a.group) != len(a.checkpoint):
-        raise CpgbenchError(f"{len(a.group)} groups for {len(a.checkpoint)} checkpoints")
+    labels = checkpoint_labels(a.checkpoint, a.label, a.group)
     if a.first_seed < 0:
         raise CpgbenchError(f"--first-seed must be >= 0, got {a.first_seed}")
     reset_seeds = range(a.first_seed, a.first_seed + a.seeds)

@@ -21,14 +21,11 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import load_controller, progress_bar, run  # noqa: E402
+from _cli import checkpoint_labels, load_controller, progress_bar, run  # noqa: E402
+from check_runs import _fmt  # noqa: E402
 
 FIELDS = ("label", "group", "checkpoint", "timesteps", "omega", "cycle_omega", "steps", "action_peak",
           "action_share_cycle", "state_peak", "state_share_cycle")
-
-
-def _fmt(x: float, spec: str) -> str:
-    return "—" if x != x else format(x, spec)
 
 
 def markdown(rows: list[dict], omegas) -> str:
@@ -99,12 +96,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="the reset seed of every episode")
     ap.add_argument("--out", required=True)
     a = ap.parse_args()
-    labels = a.label or [os.path.basename(os.path.dirname(os.path.abspath(p))) for p in a.checkpoint]
-    if len(labels) != len(a.checkpoint):
-        raise CpgbenchError(f"{len(labels)} labels for {len(a.checkpoint)} checkpoints")
+    labels = checkpoint_labels(a.checkpoint, a.label, a.group)
     groups = a.group if a.group is not None else [""] * len(a.checkpoint)
-    if len(groups) != len(a.checkpoint):
-        raise CpgbenchError(f"{len(groups)} groups for {len(a.checkpoint)} checkpoints")
     a.omegas = check_omegas(a.omegas)
     if a.skip < 0 or a.steps < a.skip + 8:
         raise CpgbenchError(f"need --skip >= 0 and --steps >= --skip + 8, got --steps {a.steps}, --skip {a.skip}")

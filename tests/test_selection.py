@@ -53,19 +53,31 @@ def test_merge_stages_passes_only_through_every_stage_and_takes_the_worst_margin
     assert choose([merge_stages([a, b]), merge_stages([b, a]), merge_stages([row([2000] * 4, True), None])], W) == 0
 
 
+def _stored_selections(pattern: str) -> list[tuple[str, dict]]:
+    """(path, selection.json) of each zoo/ablation/PATTERN/*/selection.json."""
+    import glob
+    import json
+
+    root = os.path.join(os.path.dirname(__file__), "..", "zoo", "ablation")
+    return [(p, json.load(open(p))) for p in sorted(glob.glob(os.path.join(root, pattern, "*", "selection.json")))]
+
+
+def _default_config(stored):
+    """What `train_learned.py` gives without options for the stored config's env, variant, seed and env workers."""
+    from learned.config import DEFAULT_RECIPE, table_defaults
+
+    return table_defaults(stored.env_id, stored.variant, DEFAULT_RECIPE, seed=stored.seed, workers=stored.workers)
+
+
 def test_the_shipped_selections_follow_the_rule():
     """Each selection in zoo/ablation: the rule applied to its stored check rows picks the stored choice, and
     the held-out verdict is the stored held-out check's."""
-    import glob
     import json
-    import os
 
-    root = os.path.join(os.path.dirname(__file__), "..", "zoo", "ablation")
-    paths = sorted(glob.glob(os.path.join(root, "selection*", "*", "selection.json")))
-    assert len(paths) >= 10
-    for p in paths:
+    selections = _stored_selections("selection*")
+    assert len(selections) >= 10
+    for p, sel in selections:
         d = os.path.dirname(p)
-        sel = json.load(open(p))
         rows = {r["label"]: row_from_json(r) for r in json.load(open(os.path.join(d, "check.json")))["runs"]}
         n = len(sel["selection_reset_seeds"]) // 2
         labels = [c["label"] for c in sel["candidates"]]
@@ -96,43 +108,32 @@ def test_kept_candidates_are_the_last_kept_checkpoints_in_step_order(tmp_path):
 def test_the_default_procedures_runs_trained_with_the_default_config():
     """zoo/ablation/selection-default: the runs README 'The default procedure' reports were trained with what
     `train_learned.py` gives without options (the clock-fixed preset), up to the seed and the env workers."""
-    import glob
-    import json
+    from learned.config import TrainConfig
 
-    from learned.config import DEFAULT_RECIPE, TrainConfig, table_defaults
-
-    root = os.path.join(os.path.dirname(__file__), "..", "zoo", "ablation", "selection-default")
-    paths = sorted(glob.glob(os.path.join(root, "*", "selection.json")))
-    assert len(paths) >= 3
-    for p in paths:
-        sel = json.load(open(p))
+    selections = _stored_selections("selection-default")
+    assert len(selections) >= 3
+    for p, sel in selections:
         assert len(sel["candidates"]) == 6 and sel["stages"] == 2, p
         for cfg in sel["configs"].values():
             stored = TrainConfig.from_dict(cfg)
-            assert stored == table_defaults(stored.env_id, stored.variant, DEFAULT_RECIPE, seed=stored.seed,
-                                            workers=stored.workers), p
+            assert stored == _default_config(stored), p
 
 
 def test_the_runs_continued_to_3_5e6_steps_are_the_default_runs():
     """zoo/ablation/selection-3.5m*: the default procedure's runs resumed with `--timesteps 3500000`: every
     candidate's config is the default's but for the step budget (2e6 up to the resume, 3.5e6 after it)."""
     import dataclasses
-    import glob
-    import json
 
-    from learned.config import DEFAULT_RECIPE, TrainConfig, table_defaults
+    from learned.config import TrainConfig
 
-    root = os.path.join(os.path.dirname(__file__), "..", "zoo", "ablation")
-    paths = sorted(glob.glob(os.path.join(root, "selection-3.5m*", "*", "selection.json")))
-    assert len(paths) >= 6
-    for p in paths:
-        sel = json.load(open(p))
+    selections = _stored_selections("selection-3.5m*")
+    assert len(selections) >= 6
+    for p, sel in selections:
         budgets = set()
         for label, cfg in sel["configs"].items():
             stored = TrainConfig.from_dict(cfg)
             budgets.add(stored.timesteps)
             steps = next(c["timesteps"] for c in sel["candidates"] if c["label"] == label)
             assert stored.timesteps == (2_000_000 if steps <= 2_000_000 else 3_500_000), (p, label)
-            assert dataclasses.replace(stored, timesteps=2_000_000) == table_defaults(
-                stored.env_id, stored.variant, DEFAULT_RECIPE, seed=stored.seed, workers=stored.workers), p
+            assert dataclasses.replace(stored, timesteps=2_000_000) == _default_config(stored), p
         assert 3_500_000 in budgets, p
