@@ -20,7 +20,7 @@ def build_agent(cfg: TrainConfig) -> Agent:
     return Agent(spec.obs_dim, spec.action_dim, cfg.variant, DT, cfg.oscillator, cfg.r0,
                  omega_center=(lo + hi) / 2, omega_half=max((hi - lo) / 2, 1.0), hidden=cfg.hidden,
                  value_hidden=cfg.value_hidden, policy_input=cfg.policy_input,
-                 init_log_std=cfg.init_log_std)
+                 init_log_std=cfg.init_log_std, clock_decoder=cfg.clock_decode > 0)
 
 
 def save_checkpoint(path: str, data: dict) -> None:

@@ -37,8 +37,11 @@ class Preset:
     keep_checkpoints: int = 0  # train_learned.py keeps every Nth checkpoint (--keep-every N * --checkpoint-every)
 
 
-PRESETS = {"clock-fixed": Preset("clock", (("timesteps", 2_000_000), ("warmup_start", 0.15), ("warmup_end", 0.45)),
-                                 fixed_top_omega=True, keep_checkpoints=3)}
+_FIXED = (("timesteps", 2_000_000), ("warmup_start", 0.15), ("warmup_end", 0.45))
+# "clock-decode" (issue 6, session 20) is clock-fixed with the clock-decoding term (TrainConfig.clock_decode) at 1
+PRESETS = {"clock-fixed": Preset("clock", _FIXED, fixed_top_omega=True, keep_checkpoints=3),
+           "clock-decode": Preset("clock", _FIXED + (("clock_decode", 1.0),), fixed_top_omega=True,
+                                  keep_checkpoints=3)}
 SCRIPT_RECIPES = RECIPES + tuple(PRESETS)
 DEFAULT_RECIPE = "clock-fixed"  # the scripts' default: the procedure that walks and modulates (README, issue 6)
 # What a non-thesis recipe changes besides its own mechanism: omega read as the cycle's angular frequency
@@ -123,6 +126,14 @@ class TrainConfig:
     # cells reached 500 against 3 of 12 as trained; this makes that input the one the policy trains on, so that
     # no omega gives it an encoding it never saw.  0 = off (the encoding at the episode's omega, the thesis)
     policy_omega_fixed: float = 0.0
+    # the clock recipe's clock-decoding term (issue 6, session 20): a decoder D(c_t, omega) of the observation from
+    # the clock's state alone (the HMM's p(o_t | c_t), beside the thesis's p(o_t | s_t)) is fitted on every rollout,
+    # and each step also pays -clock_decode * ramp * min(mean_j (o_{t+1,j} - D(c_{t+1}, omega)_j)^2, DECODE_CLIP)
+    # on the normalized observation.  Why: the runs that walk with one gait still meet the tracking term, their
+    # omega-conditioned encoder turning at the cycle from a small part of the motion (6-46 % of the action power
+    # at the cycle, 62-82 % for the runs that pass: scripts/spectrum.py); the tracking term is met by the encoder,
+    # this one only by a motion that is a function of the clock's phase.  0 = off
+    clock_decode: float = 0.0
 
     def __post_init__(self):
         robot_spec(self.env_id)
@@ -174,6 +185,10 @@ class TrainConfig:
                                     "policy's input (not obs-clock)")
             if self.policy_omega_jitter > 0:
                 raise CpgbenchError("choose a policy omega jitter or a fixed policy omega, not both")
+        if not (math.isfinite(self.clock_decode) and self.clock_decode >= 0.0):
+            raise CpgbenchError(f"clock decode coefficient must be >= 0 (0 = off), got {self.clock_decode}")
+        if self.clock_decode > 0 and (self.recipe != "clock" or self.variant == "mlp"):
+            raise CpgbenchError("a clock-decoding term needs the clock recipe and a representation model")
         if (self.num_envs * self.n_steps) % self.minibatches:
             raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
         if self.timesteps < self.num_envs * self.n_steps:

@@ -15,6 +15,9 @@
   observation and the clock, the encoding reaching the policy only through the intrinsic reward.
 - Value: two tanh layers of 64 on the normalized observation and the scaled omega (the value does not share
   the encoder; the thesis does not say).
+- Clock decoder (the clock recipe's ``clock_decode`` term, issue 6): D(c_t, omega), two tanh layers of 256 on
+  the clock's state and the scaled omega, predicting the normalized observation; fitted by least squares on each
+  rollout, apart from the thesis's decoder p(o_t | s_t).
 - MLP variant: a standard PPO actor-critic on the observation alone.
 """
 
@@ -72,7 +75,7 @@ class Agent(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, variant: str, dt: float, form: str, r0: float,
                  omega_center: float, omega_half: float, hidden: int = 256, value_hidden: int = 64,
-                 policy_input: str = "state", init_log_std: float = 0.0):
+                 policy_input: str = "state", init_log_std: float = 0.0, clock_decoder: bool = False):
         super().__init__()
         self.policy_input = policy_input
         self.variant, self.dt, self.form, self.r0 = variant, dt, form, r0
@@ -83,6 +86,11 @@ class Agent(nn.Module):
         self.policy = mlp([pin, hidden, hidden, act_dim], out_gain=0.01)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
         self.value_net = mlp([vin, value_hidden, value_hidden, 1], out_gain=1.0)
+        self.clock_decoder = mlp([obs_dim + 1, hidden, hidden, obs_dim], out_gain=1.0) if clock_decoder else None
+
+    def decode_clock(self, clock: torch.Tensor, omega: torch.Tensor) -> torch.Tensor:
+        """D(c_t, omega): the normalized observation predicted from the clock's state alone."""
+        return self.clock_decoder(torch.cat([clock, self.scale_omega(omega)], -1))
 
     def scale_omega(self, omega: torch.Tensor) -> torch.Tensor:
         return (omega - self.omega_center) / self.omega_half

@@ -44,7 +44,12 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
     use_elbo = agent.rep is not None and cfg.lam > 0
     clock = "clock" in b
     stats = {k: 0.0 for k in ("policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl",
-                              "clip_frac")}
+                              "clip_frac", "decode_loss")}
+    decode = agent.clock_decoder is not None and clock
+    # the clock decoder is fitted beside PPO, its gradient clipped on its own: its loss must not shrink the
+    # policy's step through the shared norm (without a decoder: every parameter, as before)
+    own = [p for n, p in agent.named_parameters() if not n.startswith("clock_decoder.")]
+    dec_params = list(agent.clock_decoder.parameters()) if agent.clock_decoder is not None else []
     count = 0
     for _ in range(cfg.epochs):
         perm = torch.randperm(n, generator=gen)
@@ -79,9 +84,15 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
                     stats["neg_elbo"] += float(ne.mean())
                     stats["kl"] += float(kl.sum() / b["has_prev"][idx].sum().clamp_min(1))
                     stats["recon"] += float(rc.mean())
+            if decode:  # least squares of D(c_t, omega) on o_t
+                d_loss = 0.5 * ((agent.decode_clock(b["clock"][idx], w) - obs) ** 2).sum(-1).mean()
+                loss = loss + d_loss
+                stats["decode_loss"] += float(d_loss.detach())
             opt.zero_grad(set_to_none=True)
             loss.backward()
-            torch.nn.utils.clip_grad_norm_(agent.parameters(), cfg.max_grad_norm)
+            torch.nn.utils.clip_grad_norm_(own, cfg.max_grad_norm)
+            if dec_params:
+                torch.nn.utils.clip_grad_norm_(dec_params, cfg.max_grad_norm)
             opt.step()
             with torch.no_grad():
                 lr = logp - b["logp"][idx]
@@ -91,4 +102,7 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
             stats["value_loss"] += float(v_loss.detach())
             stats["entropy"] += float(ent.detach())
             count += 1
-    return {k: v / count for k, v in stats.items()}
+    out = {k: v / count for k, v in stats.items()}
+    if not decode:
+        out["decode_loss"] = float("nan")
+    return out

@@ -41,7 +41,9 @@ from learned.ppo import Rollout, ppo_update
 
 LOG_COLUMNS = ("update", "timesteps", "wall_s", "env_steps_per_s", "collect_s", "update_s", "ep_return",
                "ep_length", "ep_progress", "intrinsic", "intrinsic_weight", "tracking_error", "beta", "lr",
-               "policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl", "clip_frac")
+               "policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl", "clip_frac",
+               "decode_error", "decode_loss")
+DECODE_CLIP = 4.0  # the clock-decoding term's per-step error is capped here (normalized observation, per dim)
 
 
 def sample_omegas(cfg: TrainConfig, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -54,6 +56,12 @@ def static_floor(cfg: TrainConfig, omega: np.ndarray, n_pairs: int, dt: float) -
     """Intrinsic penalty per unit beta paid by a non-rotating encoder: n_pairs * (dt * tangential speed)^2."""
     speed = omega if cfg.oscillator == "thesis" else omega * cfg.r0
     return n_pairs * (dt * speed) ** 2
+
+
+def clock_decode_error(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The clock-decoding term's error per env: the mean squared error over the observation's dimensions of the
+    clock decoder's prediction, capped at :data:`DECODE_CLIP` (an untrained decoder cannot swamp the reward)."""
+    return np.minimum(((np.asarray(pred) - np.asarray(target)) ** 2).mean(-1), DECODE_CLIP)
 
 
 def intrinsic_weight(cfg: TrainConfig, progress: float) -> float:
@@ -188,7 +196,8 @@ class Trainer:
             buf["policy_omega"] = np.zeros((T, N, 1))
         n_pairs = self.obs_dim // 2
         w_int = intrinsic_weight(cfg, self.timesteps / cfg.timesteps)
-        intr_sum, err_sum = 0.0, 0.0
+        intr_sum, err_sum, dec_sum = 0.0, 0.0, 0.0
+        decode = cfg.clock_decode > 0
         beta = self.beta
         nobs = self.nobs
         # encoder mean of the current observation: computed once per step and reused as next step's mu_t
@@ -242,6 +251,10 @@ class Trainer:
                     r_i = -beta * w_int * err
                 else:
                     r_i = -beta * w_int * d2 / static_floor(cfg, self.omega, n_pairs, self.dt)
+                if decode:  # the state each action led to, decoded from the clock alone
+                    dec = clock_decode_error(self.agent.decode_clock(cn, w).numpy(), target)
+                    dec_sum += float(dec.mean())
+                    r_i = r_i - cfg.clock_decode * w_int * dec
                 reward = reward + r_i
                 intr_sum += float(r_i.mean())
             final_v = np.zeros(N)
@@ -290,7 +303,8 @@ class Trainer:
                      buf.get("clock"), buf.get("clock_next"), buf.get("policy_omega"))
         tracked = use_clock and self.agent.rep is not None and cfg.beta > 0
         return ro, {"intrinsic": intr_sum / T, "intrinsic_weight": w_int,
-                    "tracking_error": err_sum / T if tracked else float("nan"), "beta": beta}
+                    "tracking_error": err_sum / T if tracked else float("nan"), "beta": beta,
+                    "decode_error": dec_sum / T if decode and tracked else float("nan")}
 
     # ------------------------------------------------------------------ loop
     def train(self) -> dict:

@@ -42,7 +42,8 @@ def main() -> None:
     ap.add_argument("--recipe", choices=SCRIPT_RECIPES, default=DEFAULT_RECIPE,
                     help="thesis: as printed (Table 4.2); clock: see README 'The learned family'; clock-fixed "
                          "(default): clock, 2e6 steps, ramp over 15-45 %% of the run, the CVAE policy's encoding at "
-                         "the top trained omega, every third checkpoint kept (README 'The default procedure')")
+                         "the top trained omega, every third checkpoint kept (README 'The default procedure'); "
+                         "clock-decode: clock-fixed with --clock-decode 1 (README 'Decoding the clock')")
     ap.add_argument("--lr", type=float, default=d.lr)
     ap.add_argument("--warmup", type=float, nargs=2, default=None, metavar=("START", "END"),
                     help="non-thesis recipes: ramp the intrinsic term in over these fractions of the run "
@@ -74,6 +75,9 @@ def main() -> None:
                     help="CVAE, clock recipe: condition the encoding the policy is given on W at every omega, in "
                          "training and evaluation (the clock, rewards and ELBO keep omega; 0 = off, the default; "
                          "clock-fixed: the top trained omega)")
+    ap.add_argument("--clock-decode", type=float, default=None, metavar="COEF",
+                    help="clock recipe: also pay COEF x the ramp x the error of decoding the next observation from "
+                         "the clock's state alone (0 = off, the default; clock-decode: 1)")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
@@ -108,7 +112,7 @@ def main() -> None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:
         over["omegas"] = tuple(a.omegas)
-    for k in ("timesteps", "beta", "lam", "oscillator"):
+    for k in ("timesteps", "beta", "lam", "oscillator", "clock_decode"):
         if getattr(a, k) is not None:
             over[k] = getattr(a, k)
     cfg = table_defaults(a.env, a.variant, a.recipe, **over)
