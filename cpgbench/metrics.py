@@ -249,3 +249,26 @@ def spectral_share(x, dt: float, omega: float, half_width: float = 1.0, min_omeg
     keep = w > min_omega
     total = p[keep].sum()
     return float(p[keep & (np.abs(w - omega) <= half_width)].sum() / total) if total > 0 else 0.0
+
+
+def phase_explained(phase, x, harmonics: int = 4) -> float:
+    """The share of ``x``'s variance (T x channels, or T; summed over channels) that a function of ``phase``
+    (rad, length T) explains: a least-squares fit on the Fourier features cos(k phase), sin(k phase), k = 1 ..
+    ``harmonics``, made on the first half and scored on the second (1 - residual / variance there; below 0 where
+    the fit does worse than the second half's own mean).  Issue 6: how much of a policy's motion is a function of
+    its clock's phase — about 1 for a gait locked to the clock, about 0 for one at another frequency."""
+    phase = np.asarray(phase, dtype=float)
+    x = np.asarray(x, dtype=float)
+    x = x[:, None] if x.ndim == 1 else x
+    n_feat = 2 * harmonics + 1
+    if (x.ndim != 2 or phase.shape != (x.shape[0],) or x.shape[0] < 4 * n_feat or harmonics < 1
+            or not (np.all(np.isfinite(x)) and np.all(np.isfinite(phase)))):
+        raise CpgbenchError(f"a phase fit needs finite phase (T,) and signal (T x channels) with T >= {4 * n_feat}, "
+                            f"got shapes {phase.shape} and {x.shape}")
+    k = np.arange(1, harmonics + 1)
+    feats = np.column_stack([np.ones(len(phase)), np.cos(phase[:, None] * k), np.sin(phase[:, None] * k)])
+    h = x.shape[0] // 2
+    coef, *_ = np.linalg.lstsq(feats[:h], x[:h], rcond=None)
+    test = x[h:]
+    var = ((test - test.mean(axis=0)) ** 2).sum()
+    return float(1.0 - ((test - feats[h:] @ coef) ** 2).sum() / var) if var > 0 else float("nan")

@@ -106,6 +106,7 @@ def gait_maps(ctrl, omegas, steps: int = 600, skip: int = 100, seed: int = 0) ->
             for w, m in maps.items()}
 
 
+PHASE_HARMONICS = 4  # harmonics of the clock phase in motion_spectrum's phase fits
 SHARE_HALF_WIDTH = 1.0  # rad/s either side of cycle_omega: ~2.4 frequency bins of a 900-step window at dt 0.0165
 
 
@@ -113,15 +114,21 @@ def motion_spectrum(ctrl, omega: float, steps: int = 1000, skip: int = 100, seed
     """One episode at ``omega``: after ``skip`` steps, where the policy's actions and its encoded states s_t have
     their spectral peak, and what share of their power lies within ``SHARE_HALF_WIDTH`` of ``cycle_omega``
     (issue 6: a policy that keeps one gait for every omega can still put a small part of its motion at the
-    clock's frequency, which an omega-conditioned encoder turns into a full-size rotation).  NaN where the
-    episode is too short; ``steps`` counts the episode's steps, skipped ones included."""
-    acts, states, n = [], [], 0
-    for t, _, _, a in _episode(ctrl, omega, steps, seed):
+    clock's frequency, which an omega-conditioned encoder turns into a full-size rotation); and, for a clock
+    recipe, the share of the actions' and of the normalized observation's variance that a function of the
+    clock's phase explains (:func:`cpgbench.metrics.phase_explained`; what the clock-decoding term pays for).
+    NaN where the episode is too short or there is no clock; ``steps`` counts the episode's steps, skipped ones
+    included."""
+    acts, states, nobs, phase, n = [], [], [], [], 0
+    for t, obs, c, a in _episode(ctrl, omega, steps, seed):
         n = t + 1
         if t >= skip:
             acts.append(a)
             if getattr(ctrl, "last_state", None) is not None:
                 states.append(np.array(ctrl.last_state, dtype=float))
+            if c is not None:
+                nobs.append(ctrl.norm.obs(obs[None])[0])
+                phase.append(float(np.arctan2(c[1], c[0])))
     cyc = float(ctrl.cycle_omega(omega))
     out = {"omega": float(omega), "cycle_omega": cyc, "steps": n}
     for name, x in (("action", acts), ("state", states)):
@@ -129,6 +136,10 @@ def motion_spectrum(ctrl, omega: float, steps: int = 1000, skip: int = 100, seed
         out[f"{name}_peak"] = metrics.spectral_peak(np.array(x), DT) if ok else float("nan")
         out[f"{name}_share_cycle"] = (metrics.spectral_share(np.array(x), DT, cyc, SHARE_HALF_WIDTH) if ok
                                       else float("nan"))
+    ok = len(phase) >= 4 * (2 * PHASE_HARMONICS + 1)
+    for name, x in (("action", acts[len(acts) - len(phase):]), ("obs", nobs)):
+        out[f"{name}_phase_r2"] = (metrics.phase_explained(np.array(phase), np.array(x), PHASE_HARMONICS) if ok
+                                   else float("nan"))
     return out
 
 

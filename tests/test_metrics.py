@@ -114,6 +114,24 @@ def test_spectral_share_and_peak_of_two_sinusoids():
     assert metrics.spectral_share(np.ones((100, 3)), DT, 10.0) == 0.0  # no motion, no share
 
 
+def test_phase_explained_share_of_a_locked_and_an_unlocked_signal():
+    # the clock turns at 22.86 rad/s; one joint follows it (two harmonics), one moves at 9.3 rad/s
+    t = np.arange(900) * DT
+    phase = 22.86 * t + 0.4
+    locked = np.column_stack([np.sin(phase) + 0.5 * np.cos(2 * phase) + 1.0, np.cos(phase - 1.0)])
+    other = 2 * np.sin(9.3 * t)
+    assert metrics.phase_explained(phase, locked) == pytest.approx(1.0, abs=1e-9)
+    assert abs(metrics.phase_explained(phase, other)) < 0.05
+    # both together: the locked part's share of the variance (0.5 + 0.125 + 0.5 of that and 2 more)
+    both = np.column_stack([locked, other])
+    assert metrics.phase_explained(phase, both) == pytest.approx(1.125 / 3.125, abs=0.02)
+    assert np.isnan(metrics.phase_explained(phase, np.ones(900)))  # no motion, nothing to explain
+    with pytest.raises(CpgbenchError, match="phase fit"):
+        metrics.phase_explained(phase[:-1], locked)
+    with pytest.raises(CpgbenchError, match="phase fit"):
+        metrics.phase_explained(phase[:20], locked[:20])
+
+
 @pytest.mark.parametrize("bad", [np.zeros(5), np.full((50, 2), np.nan), np.zeros((4, 4, 4))])
 def test_spectrum_rejects_short_or_nonfinite_signals(bad):
     with pytest.raises(CpgbenchError, match="spectrum"):

@@ -218,5 +218,6 @@ def test_spectrum_of_the_shipped_default_policy_is_at_the_clock(tmp_path):
     for r in rows:
         assert abs(r["action_peak"] - r["cycle_omega"]) < 1.0 and r["action_share_cycle"] > 0.5, r
         assert r["state_share_cycle"] > 0.8, r
+        assert r["obs_phase_r2"] > 0.4, r  # its observation is largely a function of the clock's phase
     assert len(list(csv.DictReader(open(tmp_path / "spectrum.csv")))) == 2
     assert "| shipped | 1 |" in (tmp_path / "spectrum.md").read_text() and (tmp_path / "spectrum.png").exists()
