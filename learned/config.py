@@ -189,6 +189,8 @@ class TrainConfig:
             raise CpgbenchError(f"clock decode coefficient must be >= 0 (0 = off), got {self.clock_decode}")
         if self.clock_decode > 0 and (self.recipe != "clock" or self.variant == "mlp"):
             raise CpgbenchError("a clock-decoding term needs the clock recipe and a representation model")
+        if self.clock_decode > 0 and self.beta <= 0:
+            raise CpgbenchError("a clock-decoding term is paid beside the intrinsic term: it needs beta > 0")
         if (self.num_envs * self.n_steps) % self.minibatches:
             raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
         if self.timesteps < self.num_envs * self.n_steps:

@@ -72,6 +72,8 @@ def test_configs_and_the_preset():
     for bad in (dict(recipe="thesis"), dict(recipe="warmup-floor"), dict(variant="mlp", recipe="thesis")):
         with pytest.raises(CpgbenchError, match="clock-decoding term needs"):
             TrainConfig(**{"clock_decode": 1.0, **bad})
+    with pytest.raises(CpgbenchError, match="needs beta > 0"):
+        TrainConfig(recipe="clock", clock_decode=1.0, beta=0.0)
     for bad in (-1.0, float("nan")):
         with pytest.raises(CpgbenchError, match="clock decode coefficient"):
             TrainConfig(recipe="clock", clock_decode=bad)
