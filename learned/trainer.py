@@ -9,7 +9,9 @@ Per step t and env e (omega_e drawn from p(omega) at each episode start):
 The intrinsic term credited to a_t compares the state it led to, s_{t+1} (the encoding of the *next*
 observation — at an episode end, of the final observation from ``infos["final_obs"]``), with the state the
 field predicted from s_t: it is Eq. 3.5's r^i_{t+1}, the one a_t can influence.  It uses encoder means
-(computed without gradient at collection time).  The total reward is normalized like VecNormalize does.
+(computed without gradient at collection time).  The clock recipe's optional clock-decoding term
+(``clock_decode``) adds -clock_decode * ramp * the capped error of decoding o_{t+1} from c_{t+1} alone.  The
+total reward is normalized like VecNormalize does.
 
 Exact resume: at every checkpoint (every ``checkpoint_every`` updates) all envs are re-seeded from
 (seed, update) and start new episodes, in an uninterrupted run just as in a resumed one; the checkpoint holds
