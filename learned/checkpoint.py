@@ -29,9 +29,15 @@ def save_checkpoint(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
+# config fields a resume may change (``--resume --change FIELD``): the clock-decoding term, switched on for a run
+# that already walks (issue 6, session 20)
+CHANGEABLE = ("clock_decode",)
+
+
 def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | None = None,
-                    variant: str | None = None) -> dict:
-    """Load safely; one-line errors for a missing file, a non-checkpoint, or a mismatched env/variant/config."""
+                    variant: str | None = None, allow: tuple[str, ...] = ()) -> dict:
+    """Load safely; one-line errors for a missing file, a non-checkpoint, or a mismatched env/variant/config
+    (``allow``: fields of :data:`CHANGEABLE` that may differ from ``expect``)."""
     if not os.path.exists(path):
         raise CpgbenchError(f"checkpoint not found: {path}")
     try:
@@ -47,7 +53,10 @@ def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | 
         raise CpgbenchError(f"{path} is a {cfg.variant} checkpoint, not {variant}")
     if expect is not None:
         a, b = cfg.to_dict(), expect.to_dict()
-        diff = [k for k in a if k not in ("timesteps", "workers") and a[k] != b.get(k)]
+        bad = [k for k in allow if k not in CHANGEABLE]
+        if bad:
+            raise CpgbenchError(f"a resume cannot change {', '.join(bad)}; it can change {', '.join(CHANGEABLE)}")
+        diff = [k for k in a if k not in ("timesteps", "workers", *allow) and a[k] != b.get(k)]
         if diff:
             raise CpgbenchError(f"{path} was trained with different settings ({', '.join(diff)}); "
                                 "resume with the same options")
@@ -61,7 +70,8 @@ def export_checkpoint(src: str, dst: str) -> dict:
     for resuming)."""
     ck = load_checkpoint(src)
     keep = {k: v for k, v in ck.items() if k in ("model", "normalizer", "config", "update", "timesteps", "wall_s",
-                                                 "ep_stats", "beta", "provenance")}
+                                                 "ep_stats", "beta", "provenance",
+                                                 "config_changes")}
     keep["exported_from"] = os.path.abspath(src)
     save_checkpoint(dst, keep)
     return keep

@@ -110,7 +110,7 @@ def check_keep_every(keep_every: int, checkpoint_every: int) -> int:
 
 class Trainer:
     def __init__(self, cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True,
-                 keep_every: int = 0):
+                 keep_every: int = 0, change: tuple[str, ...] = ()):
         self.cfg, self.out, self.show = cfg, out, progress
         self.ckpt_path = os.path.join(out, "checkpoint.pt")
         self.keep_every = check_keep_every(keep_every, cfg.checkpoint_every)  # updates; 0 = only the last
@@ -127,13 +127,27 @@ class Trainer:
         self.gen = torch.Generator().manual_seed(cfg.seed)
         # the code that runs is the code at start: HEAD may move while a long run goes on
         self.commits: list[str] = []
+        self.changes: list[dict] = []  # config fields changed at a resume (load_checkpoint's ``allow``)
         self.code_commit = git_commit()
         if resume:
             if not os.path.exists(self.ckpt_path):
                 raise CpgbenchError(f"--resume: no checkpoint at {self.ckpt_path}")
-            ck = load_checkpoint(self.ckpt_path, expect=cfg)
-            self.agent.load_state_dict(ck["model"])
-            self.opt.load_state_dict(ck["optimizer"])
+            ck = load_checkpoint(self.ckpt_path, expect=cfg, allow=change)
+            self.changes = list(ck.get("config_changes", []))
+            old_cfg = ck["config_obj"]
+            for k in change:
+                if getattr(old_cfg, k) != getattr(cfg, k):
+                    self.changes.append({"timesteps": ck["timesteps"], "field": k, "from": getattr(old_cfg, k),
+                                         "to": getattr(cfg, k)})
+            missing, unexpected = self.agent.load_state_dict(ck["model"], strict=False)
+            added = [k for k in missing if k.startswith("clock_decoder.")]
+            if unexpected or len(added) != len(missing):
+                raise CpgbenchError(f"{self.ckpt_path}: its weights do not fit this config (missing "
+                                    f"{', '.join(missing[:3]) or '-'}; unexpected {', '.join(unexpected[:3]) or '-'})")
+            if not added:
+                self.opt.load_state_dict(ck["optimizer"])
+            # else: the clock decoder is new (switched on by --change clock_decode): Adam starts afresh over the
+            # enlarged parameter set, the rest (normalizer, counters, RNG) continues
             self.norm.load(ck["normalizer"])
             self.update_i, self.timesteps, self.wall = ck["update"], ck["timesteps"], ck["wall_s"]
             torch.set_rng_state(ck["torch_rng"])
@@ -368,6 +382,7 @@ class Trainer:
             "config": self.cfg.to_dict(), "update": self.update_i, "timesteps": self.timesteps,
             "wall_s": self.wall, "torch_rng": torch.get_rng_state(), "gen_rng": self.gen.get_state(),
             "ep_stats": [list(x) for x in self.ep_stats[-100:]], "beta": self.beta, "provenance": prov,
+            "config_changes": self.changes,
         })
         self._write_log()
 
@@ -425,6 +440,7 @@ class Trainer:
         os.replace(path + ".tmp.png", path)
 
 
-def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True, keep_every: int = 0) -> dict:
-    return Trainer(cfg, out, resume=resume, progress=progress, keep_every=keep_every).train()
+def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True, keep_every: int = 0,
+          change: tuple[str, ...] = ()) -> dict:
+    return Trainer(cfg, out, resume=resume, progress=progress, keep_every=keep_every, change=change).train()
 

@@ -13,6 +13,7 @@ from _cli import run  # noqa: E402
 
 def main() -> None:
     from cpgbench.envs import SUPPORTED_ENVS
+    from cpgbench.errors import CpgbenchError
     from learned.config import (
         DEFAULT_RECIPE,
         POLICY_INPUTS,
@@ -96,6 +97,10 @@ def main() -> None:
     ap.add_argument("--parallel", type=int, default=2, help="seeds trained at once (with --seeds)")
     ap.add_argument("--out", default=None)
     ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--change", nargs="+", default=(), metavar="FIELD",
+                    help="with --resume: config fields that may differ from the checkpoint's (clock_decode: switch "
+                         "the clock-decoding term on for a run that already walks; recorded in the checkpoint's "
+                         "config_changes)")
     a = ap.parse_args()
     over = {"sigma_o": a.sigma_o, "lr": a.lr, "n_steps": a.n_steps,
             "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed,
@@ -132,7 +137,9 @@ def main() -> None:
             print(f"{k:>24}: {m:.3f} ± {h:.3f} (95 % CI over {len(a.seeds)} seeds)")
         print(f"wrote {os.path.join(out, 'seeds_summary.json')}")
         return
-    last = train(cfg, out, resume=a.resume, keep_every=a.keep_every)
+    if a.change and not a.resume:
+        raise CpgbenchError("--change needs --resume: it names what a resumed run may change")
+    last = train(cfg, out, resume=a.resume, keep_every=a.keep_every, change=tuple(a.change))
     print(f"done: {last.get('timesteps')} steps, mean return {last.get('ep_return', float('nan')):.1f}; "
           f"wrote {os.path.join(out, 'checkpoint.pt')}")
 
