@@ -111,3 +111,16 @@ def test_the_term_is_paid_logged_fitted_checkpointed_and_resumed(tmp_path):
     assert row["decode_error"] == "nan" and row["decode_loss"] == "nan"
     off = torch.load(tmp_path / "off" / "checkpoint.pt", weights_only=True)
     assert not any(k.startswith("clock_decoder.") for k in off["model"])
+    # switched on for a run that already trained without it (--resume --change clock_decode): the decoder is
+    # added, the change recorded; without --change the resume refuses, and only CHANGEABLE fields may change
+    on = replace(cfg, timesteps=256)
+    with pytest.raises(CpgbenchError, match="different settings .clock_decode."):
+        train(on, str(tmp_path / "off"), resume=True, progress=False)
+    with pytest.raises(CpgbenchError, match="cannot change lr"):
+        train(on, str(tmp_path / "off"), resume=True, progress=False, change=("lr",))
+    train(on, str(tmp_path / "off"), resume=True, progress=False, change=("clock_decode",))
+    rows = list(csv.DictReader(open(tmp_path / "off" / "progress.csv")))
+    assert rows[0]["decode_error"] == "nan" and 0 < float(rows[1]["decode_error"]) <= DECODE_CLIP
+    ck = torch.load(tmp_path / "off" / "checkpoint.pt", weights_only=True)
+    assert ck["config_changes"] == [{"timesteps": 128, "field": "clock_decode", "from": 0.0, "to": 1.0}]
+    assert any(k.startswith("clock_decoder.") for k in ck["model"]) and ck["config"]["clock_decode"] == 1.0
