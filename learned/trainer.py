@@ -413,31 +413,36 @@ class Trainer:
         return [r for r in rows if r["update"] <= self.update_i]
 
     def plot(self) -> None:
-        import matplotlib
+        plot_progress(self._rows, self.cfg, os.path.join(self.out, "curve.png"))
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
 
-        if not self._rows:
-            return
-        x = [r["timesteps"] for r in self._rows]
-        fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-        axes[0].plot(x, [r["ep_return"] for r in self._rows])
-        axes[0].set_title("mean extrinsic episode return (last 100)")
-        axes[1].plot(x, [r["intrinsic"] for r in self._rows])
-        axes[1].set_title("mean intrinsic reward per step")
-        axes[2].plot(x, [r["neg_elbo"] for r in self._rows], label="-ELBO")
-        axes[2].plot(x, [r["kl"] for r in self._rows], label="KL")
-        axes[2].legend()
-        for ax in axes:
-            ax.set_xlabel("env steps")
-        fig.suptitle(f"{self.cfg.variant} on {self.cfg.env_id}, p(omega)="
-                     f"{self.cfg.omega_range or self.cfg.omegas}, beta={self.cfg.beta}, lambda={self.cfg.lam}")
-        fig.tight_layout()
-        path = os.path.join(self.out, "curve.png")
-        fig.savefig(path + ".tmp.png", dpi=100)
-        plt.close(fig)
-        os.replace(path + ".tmp.png", path)
+def plot_progress(rows: list[dict], cfg: TrainConfig, path: str) -> None:
+    """The training curve (extrinsic return, intrinsic reward, -ELBO / KL against env steps) of a run's log rows,
+    written atomically to ``path`` (nothing for no rows)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not rows:
+        return
+    x = [r["timesteps"] for r in rows]
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    axes[0].plot(x, [r["ep_return"] for r in rows])
+    axes[0].set_title("mean extrinsic episode return (last 100)")
+    axes[1].plot(x, [r["intrinsic"] for r in rows])
+    axes[1].set_title("mean intrinsic reward per step")
+    axes[2].plot(x, [r["neg_elbo"] for r in rows], label="-ELBO")
+    axes[2].plot(x, [r["kl"] for r in rows], label="KL")
+    axes[2].legend()
+    for ax in axes:
+        ax.set_xlabel("env steps")
+    fig.suptitle(f"{cfg.variant} on {cfg.env_id}, p(omega)="
+                 f"{cfg.omega_range or cfg.omegas}, beta={cfg.beta}, lambda={cfg.lam}")
+    fig.tight_layout()
+    fig.savefig(path + ".tmp.png", dpi=100)
+    plt.close(fig)
+    os.replace(path + ".tmp.png", path)
 
 
 def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True, keep_every: int = 0,

@@ -17,9 +17,12 @@ from _cli import run  # noqa: E402
 def main() -> None:
     import json
 
+    from cpgbench.errors import CpgbenchError
     from cpgbench.evaluator import read_csv
     from cpgbench.io import atomic_write_json
     from learned.checkpoint import export_checkpoint
+    from learned.config import TrainConfig
+    from learned.trainer import plot_progress
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--run", required=True, help="the training run's --out folder")
@@ -34,8 +37,14 @@ def main() -> None:
     dst = os.path.join(a.zoo, a.name)
     os.makedirs(dst, exist_ok=True)
     ck = export_checkpoint(a.checkpoint or os.path.join(a.run, "checkpoint.pt"), os.path.join(dst, "checkpoint.pt"))
-    for f in ("progress.csv", "curve.png"):
-        shutil.copy(os.path.join(a.run, f), os.path.join(dst, f))
+    log = os.path.join(a.run, "progress.csv")
+    if not os.path.exists(log):
+        raise CpgbenchError(f"no progress.csv in {a.run}: ship a training run's --out folder")
+    shutil.copy(log, os.path.join(dst, "progress.csv"))
+    if os.path.exists(os.path.join(a.run, "curve.png")):
+        shutil.copy(os.path.join(a.run, "curve.png"), os.path.join(dst, "curve.png"))
+    else:  # a run stopped before its end has no curve yet: drawn from its log
+        plot_progress(read_csv(log), TrainConfig.from_dict(ck["config"]), os.path.join(dst, "curve.png"))
     with open(os.path.join(dst, "config.json"), "w") as f:
         json.dump(ck["config"], f, indent=2)
     ev = os.path.join(dst, "eval", "eval.csv")

@@ -191,6 +191,13 @@ def test_ship_policy_ships_the_last_or_a_kept_checkpoint(tmp_path):
     p = script("ship_policy.py", "--run", run_dir, "--checkpoint", tmp_path / "nope.pt", "--name", "x",
                "--zoo", tmp_path / "zoo", ok=False)
     assert p.returncode == 2 and "not found" in p.stderr and "Traceback" not in p.stderr
+    # a run stopped before its end has no curve.png: the shipped one is drawn from its progress.csv
+    (run_dir / "curve.png").unlink()
+    script("ship_policy.py", "--run", run_dir, "--name", "stopped", "--zoo", tmp_path / "zoo")
+    assert (tmp_path / "zoo" / "stopped" / "curve.png").stat().st_size > 0
+    (run_dir / "progress.csv").unlink()
+    p = script("ship_policy.py", "--run", run_dir, "--name", "y", "--zoo", tmp_path / "zoo", ok=False)
+    assert p.returncode == 2 and "no progress.csv" in p.stderr and "Traceback" not in p.stderr
 
 
 def test_train_learned_default_is_the_clock_fixed_procedure(tmp_path):

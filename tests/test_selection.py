@@ -119,20 +119,22 @@ def test_the_default_procedures_runs_trained_with_the_default_config():
             assert stored == _default_config(stored), p
 
 
-def test_the_clock_decode_runs_were_trained_with_the_clock_decode_preset():
-    """zoo/ablation/selection-decode: the session-20 runs README "Decoding the clock" reports were trained with
-    `train_learned.py --recipe clock-decode`, up to the seed and the env workers."""
-    from learned.config import TrainConfig, table_defaults
+def test_the_runs_switched_to_the_clock_decoding_term_are_the_default_runs():
+    """zoo/ablation/selection-decodeft: the default procedure's runs resumed at 2e6 steps with `--recipe
+    clock-decode --timesteps 3500000 --resume --change clock_decode`: every candidate's config is the default's
+    but for the budget and the clock-decoding term (README "Decoding the clock")."""
+    import dataclasses
 
-    selections = _stored_selections("selection-decode")
+    from learned.config import TrainConfig
+
+    selections = _stored_selections("selection-decodeft")
     assert len(selections) >= 3
     for p, sel in selections:
         assert len(sel["candidates"]) == 6 and sel["stages"] == 2, p
         for cfg in sel["configs"].values():
             stored = TrainConfig.from_dict(cfg)
-            assert stored.clock_decode == 1.0, p
-            assert stored == table_defaults(stored.env_id, stored.variant, "clock-decode", seed=stored.seed,
-                                            workers=stored.workers), p
+            assert (stored.timesteps, stored.clock_decode) == (3_500_000, 1.0), p
+            assert dataclasses.replace(stored, timesteps=2_000_000, clock_decode=0.0) == _default_config(stored), p
 
 
 def test_the_runs_continued_to_3_5e6_steps_are_the_default_runs():
