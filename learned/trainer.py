@@ -140,14 +140,14 @@ class Trainer:
                     self.changes.append({"timesteps": ck["timesteps"], "field": k, "from": getattr(old_cfg, k),
                                          "to": getattr(cfg, k)})
             missing, unexpected = self.agent.load_state_dict(ck["model"], strict=False)
-            added = [k for k in missing if k.startswith("clock_decoder.")]
-            if unexpected or len(added) != len(missing):
-                raise CpgbenchError(f"{self.ckpt_path}: its weights do not fit this config (missing "
-                                    f"{', '.join(missing[:3]) or '-'}; unexpected {', '.join(unexpected[:3]) or '-'})")
-            if not added:
+            other = [k for k in [*missing, *unexpected] if not k.startswith("clock_decoder.")]
+            if other:
+                raise CpgbenchError(f"{self.ckpt_path}: its weights do not fit this config "
+                                    f"({', '.join(other[:3])} ...)")
+            if not (missing or unexpected):
                 self.opt.load_state_dict(ck["optimizer"])
-            # else: the clock decoder is new (switched on by --change clock_decode): Adam starts afresh over the
-            # enlarged parameter set, the rest (normalizer, counters, RNG) continues
+            # else: the clock decoder was added or dropped (--change clock_decode): Adam starts afresh over the
+            # new parameter set, the rest (normalizer, counters, RNG) continues
             self.norm.load(ck["normalizer"])
             self.update_i, self.timesteps, self.wall = ck["update"], ck["timesteps"], ck["wall_s"]
             torch.set_rng_state(ck["torch_rng"])

@@ -125,6 +125,8 @@ def main() -> None:
         keep = PRESETS[a.recipe].keep_checkpoints if a.recipe in PRESETS and a.variant != "mlp" else 0
         a.keep_every = keep * cfg.checkpoint_every
     check_keep_every(a.keep_every, cfg.checkpoint_every)  # before any seed starts
+    if a.change and (not a.resume or a.seeds):
+        raise CpgbenchError("--change needs --resume on one run (not --seeds): it names what a resumed run may change")
     out = a.out or os.path.join("runs", f"{a.env.split('Bullet')[0].lower()}-{a.variant}-s{a.seed}")
     if a.seeds:
         from cpgbench.executor import make_executor
@@ -137,8 +139,6 @@ def main() -> None:
             print(f"{k:>24}: {m:.3f} ± {h:.3f} (95 % CI over {len(a.seeds)} seeds)")
         print(f"wrote {os.path.join(out, 'seeds_summary.json')}")
         return
-    if a.change and not a.resume:
-        raise CpgbenchError("--change needs --resume: it names what a resumed run may change")
     last = train(cfg, out, resume=a.resume, keep_every=a.keep_every, change=tuple(a.change))
     print(f"done: {last.get('timesteps')} steps, mean return {last.get('ep_return', float('nan')):.1f}; "
           f"wrote {os.path.join(out, 'checkpoint.pt')}")

@@ -124,3 +124,9 @@ def test_the_term_is_paid_logged_fitted_checkpointed_and_resumed(tmp_path):
     ck = torch.load(tmp_path / "off" / "checkpoint.pt", weights_only=True)
     assert ck["config_changes"] == [{"timesteps": 128, "field": "clock_decode", "from": 0.0, "to": 1.0}]
     assert any(k.startswith("clock_decoder.") for k in ck["model"]) and ck["config"]["clock_decode"] == 1.0
+    # and off again: the decoder is dropped, both changes recorded
+    train(replace(on, clock_decode=0.0, timesteps=384), str(tmp_path / "off"), resume=True, progress=False,
+          change=("clock_decode",))
+    ck = torch.load(tmp_path / "off" / "checkpoint.pt", weights_only=True)
+    assert [c["to"] for c in ck["config_changes"]] == [1.0, 0.0] and ck["config_changes"][1]["timesteps"] == 256
+    assert not any(k.startswith("clock_decoder.") for k in ck["model"])

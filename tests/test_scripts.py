@@ -127,6 +127,8 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
      "1 groups for 2 checkpoints"),
     (["train_learned.py", "--warmup", "0.5", "2"], "warmup fractions"),
     (["train_learned.py", "--change", "clock_decode", "--out", "/tmp/x"], "--change needs --resume"),
+    (["train_learned.py", "--change", "clock_decode", "--resume", "--seeds", "0", "1", "--out", "/tmp/x"],
+     "--change needs --resume on one run"),
     (["train_learned.py", "--recipe", "thesis", "--clock-decode", "1", "--out", "/tmp/x"],
      "clock-decoding term needs the clock recipe"),
     (["train_learned.py", "--keep-every", "15", "--out", "/tmp/x"], "multiple of --checkpoint-every"),
