@@ -62,6 +62,19 @@ def _stored_selections(pattern: str) -> list[tuple[str, dict]]:
     return [(p, json.load(open(p))) for p in sorted(glob.glob(os.path.join(root, pattern, "*", "selection.json")))]
 
 
+def _window_configs(pattern: str, min_runs: int = 3):
+    """(path, config) of every candidate of the stored selections zoo/ablation/PATTERN/*: at least ``min_runs``
+    runs, each selected over the default window (6 candidates, two stages)."""
+    from learned.config import TrainConfig
+
+    selections = _stored_selections(pattern)
+    assert len(selections) >= min_runs
+    for p, sel in selections:
+        assert len(sel["candidates"]) == 6 and sel["stages"] == 2, p
+        for cfg in sel["configs"].values():
+            yield p, TrainConfig.from_dict(cfg)
+
+
 def _default_config(stored):
     """What `train_learned.py` gives without options for the stored config's env, variant, seed and env workers."""
     from learned.config import DEFAULT_RECIPE, table_defaults
@@ -108,15 +121,8 @@ def test_kept_candidates_are_the_last_kept_checkpoints_in_step_order(tmp_path):
 def test_the_default_procedures_runs_trained_with_the_default_config():
     """zoo/ablation/selection-default: the runs README 'The default procedure' reports were trained with what
     `train_learned.py` gives without options (the clock-fixed preset), up to the seed and the env workers."""
-    from learned.config import TrainConfig
-
-    selections = _stored_selections("selection-default")
-    assert len(selections) >= 3
-    for p, sel in selections:
-        assert len(sel["candidates"]) == 6 and sel["stages"] == 2, p
-        for cfg in sel["configs"].values():
-            stored = TrainConfig.from_dict(cfg)
-            assert stored == _default_config(stored), p
+    for p, stored in _window_configs("selection-default"):
+        assert stored == _default_config(stored), p
 
 
 def test_the_runs_switched_to_the_clock_decoding_term_are_the_default_runs():
@@ -125,16 +131,9 @@ def test_the_runs_switched_to_the_clock_decoding_term_are_the_default_runs():
     but for the budget and the clock-decoding term (README "Decoding the clock")."""
     import dataclasses
 
-    from learned.config import TrainConfig
-
-    selections = _stored_selections("selection-decodeft")
-    assert len(selections) >= 3
-    for p, sel in selections:
-        assert len(sel["candidates"]) == 6 and sel["stages"] == 2, p
-        for cfg in sel["configs"].values():
-            stored = TrainConfig.from_dict(cfg)
-            assert (stored.timesteps, stored.clock_decode) == (3_500_000, 1.0), p
-            assert dataclasses.replace(stored, timesteps=2_000_000, clock_decode=0.0) == _default_config(stored), p
+    for p, stored in _window_configs("selection-decodeft"):
+        assert (stored.timesteps, stored.clock_decode) == (3_500_000, 1.0), p
+        assert dataclasses.replace(stored, timesteps=2_000_000, clock_decode=0.0) == _default_config(stored), p
 
 
 def test_the_runs_continued_to_3_5e6_steps_are_the_default_runs():
