@@ -251,6 +251,11 @@ def spectral_share(x, dt: float, omega: float, half_width: float = 1.0, min_omeg
     return float(p[keep & (np.abs(w - omega) <= half_width)].sum() / total) if total > 0 else 0.0
 
 
+def phase_fit_min_length(harmonics: int) -> int:
+    """The fewest samples :func:`phase_explained` fits with ``harmonics`` harmonics: 4 per fitted coefficient."""
+    return 4 * (2 * harmonics + 1)
+
+
 def phase_explained(phase, x, harmonics: int = 4) -> float:
     """The share of ``x``'s variance (T x channels, or T; summed over channels) that a function of ``phase``
     (rad, length T) explains: a least-squares fit on the Fourier features cos(k phase), sin(k phase), k = 1 ..
@@ -260,10 +265,10 @@ def phase_explained(phase, x, harmonics: int = 4) -> float:
     phase = np.asarray(phase, dtype=float)
     x = np.asarray(x, dtype=float)
     x = x[:, None] if x.ndim == 1 else x
-    n_feat = 2 * harmonics + 1
-    if (x.ndim != 2 or phase.shape != (x.shape[0],) or x.shape[0] < 4 * n_feat or harmonics < 1
+    n_min = phase_fit_min_length(harmonics)
+    if (x.ndim != 2 or phase.shape != (x.shape[0],) or x.shape[0] < n_min or harmonics < 1
             or not (np.all(np.isfinite(x)) and np.all(np.isfinite(phase)))):
-        raise CpgbenchError(f"a phase fit needs finite phase (T,) and signal (T x channels) with T >= {4 * n_feat}, "
+        raise CpgbenchError(f"a phase fit needs finite phase (T,) and signal (T x channels) with T >= {n_min}, "
                             f"got shapes {phase.shape} and {x.shape}")
     k = np.arange(1, harmonics + 1)
     feats = np.column_stack([np.ones(len(phase)), np.cos(phase[:, None] * k), np.sin(phase[:, None] * k)])

@@ -136,7 +136,7 @@ def motion_spectrum(ctrl, omega: float, steps: int = 1000, skip: int = 100, seed
         out[f"{name}_peak"] = metrics.spectral_peak(np.array(x), DT) if ok else float("nan")
         out[f"{name}_share_cycle"] = (metrics.spectral_share(np.array(x), DT, cyc, SHARE_HALF_WIDTH) if ok
                                       else float("nan"))
-    ok = len(phase) >= 4 * (2 * PHASE_HARMONICS + 1)
+    ok = len(phase) >= metrics.phase_fit_min_length(PHASE_HARMONICS)
     for name, x in (("action", acts[len(acts) - len(phase):]), ("obs", nobs)):
         out[f"{name}_phase_r2"] = (metrics.phase_explained(np.array(phase), np.array(x), PHASE_HARMONICS) if ok
                                    else float("nan"))

@@ -37,11 +37,11 @@ class Preset:
     keep_checkpoints: int = 0  # train_learned.py keeps every Nth checkpoint (--keep-every N * --checkpoint-every)
 
 
-_FIXED = (("timesteps", 2_000_000), ("warmup_start", 0.15), ("warmup_end", 0.45))
+_CLOCK_FIXED = Preset("clock", (("timesteps", 2_000_000), ("warmup_start", 0.15), ("warmup_end", 0.45)),
+                     fixed_top_omega=True, keep_checkpoints=3)
 # "clock-decode" (issue 6, session 20) is clock-fixed with the clock-decoding term (TrainConfig.clock_decode) at 1
-PRESETS = {"clock-fixed": Preset("clock", _FIXED, fixed_top_omega=True, keep_checkpoints=3),
-           "clock-decode": Preset("clock", _FIXED + (("clock_decode", 1.0),), fixed_top_omega=True,
-                                  keep_checkpoints=3)}
+PRESETS = {"clock-fixed": _CLOCK_FIXED,
+           "clock-decode": replace(_CLOCK_FIXED, settings=_CLOCK_FIXED.settings + (("clock_decode", 1.0),))}
 SCRIPT_RECIPES = RECIPES + tuple(PRESETS)
 DEFAULT_RECIPE = "clock-fixed"  # the scripts' default: the procedure that walks and modulates (README, issue 6)
 # What a non-thesis recipe changes besides its own mechanism: omega read as the cycle's angular frequency

@@ -320,7 +320,7 @@ class Trainer:
         tracked = use_clock and self.agent.rep is not None and cfg.beta > 0
         return ro, {"intrinsic": intr_sum / T, "intrinsic_weight": w_int,
                     "tracking_error": err_sum / T if tracked else float("nan"), "beta": beta,
-                    "decode_error": dec_sum / T if decode and tracked else float("nan")}
+                    "decode_error": dec_sum / T if decode else float("nan")}
 
     # ------------------------------------------------------------------ loop
     def train(self) -> dict:
