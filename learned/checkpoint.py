@@ -20,7 +20,8 @@ def build_agent(cfg: TrainConfig) -> Agent:
     return Agent(spec.obs_dim, spec.action_dim, cfg.variant, DT, cfg.oscillator, cfg.r0,
                  omega_center=(lo + hi) / 2, omega_half=max((hi - lo) / 2, 1.0), hidden=cfg.hidden,
                  value_hidden=cfg.value_hidden, policy_input=cfg.policy_input,
-                 init_log_std=cfg.init_log_std, clock_decoder=cfg.clock_decode > 0)
+                 init_log_std=cfg.init_log_std, clock_decoder=cfg.clock_decode > 0,
+                 omega_decoder=cfg.clock_decode > 0 and cfg.clock_decode_form == "gain")
 
 
 def save_checkpoint(path: str, data: dict) -> None:
@@ -29,9 +30,9 @@ def save_checkpoint(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
-# config fields a resume may change (``--resume --change FIELD``): the clock-decoding term, switched on for a run
-# that already walks (issue 6, session 20)
-CHANGEABLE = ("clock_decode",)
+# config fields a resume may change (``--resume --change FIELD``): the clock-decoding term and its form, switched
+# on for a run that already walks (issue 6, sessions 20-21)
+CHANGEABLE = ("clock_decode", "clock_decode_form")
 
 
 def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | None = None,

@@ -20,6 +20,7 @@ RECIPES = ("thesis", "warmup-floor", "clock")
 # so at an untrained omega it is an input the policy never saw (measured: check_runs.py --swap); the
 # representation model then shapes the policy through the intrinsic reward only
 POLICY_INPUTS = ("state", "phase", "obs", "obs-clock")
+DECODE_FORMS = ("penalty", "gain")  # TrainConfig.clock_decode_form
 # The scripts' recipes: the config's own (RECIPES) and presets, each a config recipe plus fixed settings.
 # "clock-fixed" (issue 6) is the clock recipe as the fixed-25 arm that passed 4 of 6 seeds with checkpoint selection
 # ran it (sessions 16-17: 1.5e6 steps with the ramp over 20-60 % of the run, then resumed to 2e6): 2e6 steps with the
@@ -39,9 +40,12 @@ class Preset:
 
 _CLOCK_FIXED = Preset("clock", (("timesteps", 2_000_000), ("warmup_start", 0.15), ("warmup_end", 0.45)),
                      fixed_top_omega=True, keep_checkpoints=3)
-# "clock-decode" (issue 6, session 20) is clock-fixed with the clock-decoding term (TrainConfig.clock_decode) at 1
+# "clock-decode" (issue 6, session 20) is clock-fixed with the clock-decoding term (TrainConfig.clock_decode) at 1;
+# "clock-gain" (session 21) the same with the term in its gain form (TrainConfig.clock_decode_form)
 PRESETS = {"clock-fixed": _CLOCK_FIXED,
-           "clock-decode": replace(_CLOCK_FIXED, settings=_CLOCK_FIXED.settings + (("clock_decode", 1.0),))}
+           "clock-decode": replace(_CLOCK_FIXED, settings=_CLOCK_FIXED.settings + (("clock_decode", 1.0),)),
+           "clock-gain": replace(_CLOCK_FIXED, settings=_CLOCK_FIXED.settings + (
+               ("clock_decode", 1.0), ("clock_decode_form", "gain")))}
 SCRIPT_RECIPES = RECIPES + tuple(PRESETS)
 DEFAULT_RECIPE = "clock-fixed"  # the scripts' default: the procedure that walks and modulates (README, issue 6)
 # What a non-thesis recipe changes besides its own mechanism: omega read as the cycle's angular frequency
@@ -134,6 +138,15 @@ class TrainConfig:
     # at the cycle, 62-82 % for the runs that pass: scripts/spectrum.py); the tracking term is met by the encoder,
     # this one only by a motion that is a function of the clock's phase.  0 = off
     clock_decode: float = 0.0
+    # the clock-decoding term's form (session 21).  "penalty": -coef * ramp * the clock decoder's capped error, as
+    # above.  "gain": +coef * ramp * (e_0 - e_c), where e_c is that capped error and e_0 the capped error of a
+    # second decoder D_0(omega) fitted the same way from omega alone (per omega, the observation's mean): the part
+    # of the observation's variance that the clock's phase explains beyond omega.  Why: the penalty is met by
+    # standing still (a constant observation is decoded exactly): from scratch it stopped the three runs that
+    # tried it from walking (seed 15's training progress fell from 452 as its error fell 0.91 -> 0.45); the gain
+    # pays nothing for standing still or for a gait the clock does not explain, and pays only for motion that
+    # follows the clock's phase
+    clock_decode_form: str = "penalty"
 
     def __post_init__(self):
         robot_spec(self.env_id)
@@ -189,6 +202,9 @@ class TrainConfig:
             raise CpgbenchError(f"clock decode coefficient must be >= 0 (0 = off), got {self.clock_decode}")
         if self.clock_decode > 0 and (self.recipe != "clock" or self.variant == "mlp"):
             raise CpgbenchError("a clock-decoding term needs the clock recipe and a representation model")
+        if self.clock_decode_form not in DECODE_FORMS:
+            raise CpgbenchError(f"unknown clock-decoding form {self.clock_decode_form!r}; choose one of "
+                                f"{', '.join(DECODE_FORMS)}")
         if self.clock_decode > 0 and self.beta <= 0:
             raise CpgbenchError("a clock-decoding term is paid beside the intrinsic term: it needs beta > 0")
         if (self.num_envs * self.n_steps) % self.minibatches:

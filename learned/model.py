@@ -17,7 +17,8 @@
   the encoder; the thesis does not say).
 - Clock decoder (the clock recipe's ``clock_decode`` term, issue 6): D(c_t, omega), two tanh layers of 256 on
   the clock's state and the scaled omega, predicting the normalized observation; fitted by least squares on each
-  rollout, apart from the thesis's decoder p(o_t | s_t).
+  rollout, apart from the thesis's decoder p(o_t | s_t).  The term's gain form adds D_0(omega), the same layers
+  on the scaled omega alone.
 - MLP variant: a standard PPO actor-critic on the observation alone.
 """
 
@@ -30,6 +31,8 @@ from torch import nn
 from torch.distributions import Normal
 
 from cpgbench.oscillator import euler_step
+
+DECODER_PREFIXES = ("clock_decoder.", "omega_decoder.")  # the clock-decoding term's weights (Agent.decoders)
 
 LOGSTD_MIN, LOGSTD_MAX = -6.0, 2.0
 
@@ -75,7 +78,8 @@ class Agent(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, variant: str, dt: float, form: str, r0: float,
                  omega_center: float, omega_half: float, hidden: int = 256, value_hidden: int = 64,
-                 policy_input: str = "state", init_log_std: float = 0.0, clock_decoder: bool = False):
+                 policy_input: str = "state", init_log_std: float = 0.0, clock_decoder: bool = False,
+                 omega_decoder: bool = False):
         super().__init__()
         self.policy_input = policy_input
         self.variant, self.dt, self.form, self.r0 = variant, dt, form, r0
@@ -87,6 +91,16 @@ class Agent(nn.Module):
         self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
         self.value_net = mlp([vin, value_hidden, value_hidden, 1], out_gain=1.0)
         self.clock_decoder = mlp([obs_dim + 1, hidden, hidden, obs_dim], out_gain=1.0) if clock_decoder else None
+        # the gain form's baseline D_0(omega): the observation predicted from omega alone (built after the rest)
+        self.omega_decoder = mlp([1, hidden, hidden, obs_dim], out_gain=1.0) if omega_decoder else None
+
+    def decoders(self) -> list[nn.Module]:
+        """The clock-decoding term's decoders (fitted beside PPO, each with its own gradient clip)."""
+        return [m for m in (self.clock_decoder, self.omega_decoder) if m is not None]
+
+    def decode_omega(self, omega: torch.Tensor) -> torch.Tensor:
+        """D_0(omega): the normalized observation predicted from omega alone (the gain form's baseline)."""
+        return self.omega_decoder(self.scale_omega(omega))
 
     def decode_clock(self, clock: torch.Tensor, omega: torch.Tensor) -> torch.Tensor:
         """D(c_t, omega): the normalized observation predicted from the clock's state alone."""

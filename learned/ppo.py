@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from learned.config import TrainConfig
-from learned.model import Agent
+from learned.model import DECODER_PREFIXES, Agent
 
 
 @dataclass
@@ -46,10 +46,11 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
     stats = {k: 0.0 for k in ("policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl",
                               "clip_frac", "decode_loss")}
     decode = agent.clock_decoder is not None and clock
-    # the clock decoder is fitted beside PPO, its gradient clipped on its own: its loss must not shrink the
+    base = agent.omega_decoder is not None and clock
+    # the decoders are fitted beside PPO, each gradient clipped on its own: their losses must not shrink the
     # policy's step through the shared norm (without a decoder: every parameter, as before)
-    own = [p for n, p in agent.named_parameters() if not n.startswith("clock_decoder.")]
-    dec_params = list(agent.clock_decoder.parameters()) if agent.clock_decoder is not None else []
+    own = [p for n, p in agent.named_parameters() if not n.startswith(DECODER_PREFIXES)]
+    dec_params = [list(m.parameters()) for m in agent.decoders()]
     count = 0
     for _ in range(cfg.epochs):
         perm = torch.randperm(n, generator=gen)
@@ -88,11 +89,13 @@ def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: Train
                 d_loss = 0.5 * ((agent.decode_clock(b["clock"][idx], w) - obs) ** 2).sum(-1).mean()
                 loss = loss + d_loss
                 stats["decode_loss"] += float(d_loss.detach())
+            if base:  # least squares of D_0(omega) on o_t (the gain form's baseline)
+                loss = loss + 0.5 * ((agent.decode_omega(w) - obs) ** 2).sum(-1).mean()
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(own, cfg.max_grad_norm)
-            if dec_params:
-                torch.nn.utils.clip_grad_norm_(dec_params, cfg.max_grad_norm)
+            for params in dec_params:
+                torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
             opt.step()
             with torch.no_grad():
                 lr = logp - b["logp"][idx]

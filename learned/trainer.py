@@ -10,7 +10,8 @@ The intrinsic term credited to a_t compares the state it led to, s_{t+1} (the en
 observation — at an episode end, of the final observation from ``infos["final_obs"]``), with the state the
 field predicted from s_t: it is Eq. 3.5's r^i_{t+1}, the one a_t can influence.  It uses encoder means
 (computed without gradient at collection time).  The clock recipe's optional clock-decoding term
-(``clock_decode``) adds -clock_decode * ramp * the capped error of decoding o_{t+1} from c_{t+1} alone.  The
+(``clock_decode``) adds -clock_decode * ramp * the capped error of decoding o_{t+1} from c_{t+1} alone, or, in
+its gain form, +clock_decode * ramp * (the capped error of decoding it from omega alone - that error).  The
 total reward is normalized like VecNormalize does.
 
 Exact resume: at every checkpoint (every ``checkpoint_every`` updates) all envs are re-seeded from
@@ -38,13 +39,14 @@ from learned.checkpoint import build_agent, load_checkpoint, save_checkpoint
 from learned.clock import advance, project_to_cycle
 from learned.config import TrainConfig
 from learned.gae import compute_gae
+from learned.model import DECODER_PREFIXES
 from learned.normalize import Normalizer
 from learned.ppo import Rollout, ppo_update
 
 LOG_COLUMNS = ("update", "timesteps", "wall_s", "env_steps_per_s", "collect_s", "update_s", "ep_return",
                "ep_length", "ep_progress", "intrinsic", "intrinsic_weight", "tracking_error", "beta", "lr",
                "policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl", "clip_frac",
-               "decode_error", "decode_loss")
+               "decode_error", "decode_loss", "decode_base_error")
 DECODE_CLIP = 4.0  # the clock-decoding term's per-step error is capped here (normalized observation, per dim)
 
 
@@ -64,6 +66,13 @@ def clock_decode_error(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
     """The clock-decoding term's error per env: the mean squared error over the observation's dimensions of the
     clock decoder's prediction, capped at :data:`DECODE_CLIP` (an untrained decoder cannot swamp the reward)."""
     return np.minimum(((np.asarray(pred) - np.asarray(target)) ** 2).mean(-1), DECODE_CLIP)
+
+
+def clock_decode_gain(pred: np.ndarray, base: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The gain form's reward per env: the omega-only decoder's capped error less the clock decoder's (each
+    :func:`clock_decode_error`, so within +-:data:`DECODE_CLIP`): 0 for a constant observation or one the clock
+    does not explain, up to its variance for one that is a function of the clock's phase."""
+    return clock_decode_error(base, target) - clock_decode_error(pred, target)
 
 
 def intrinsic_weight(cfg: TrainConfig, progress: float) -> float:
@@ -140,14 +149,14 @@ class Trainer:
                     self.changes.append({"timesteps": ck["timesteps"], "field": k, "from": getattr(old_cfg, k),
                                          "to": getattr(cfg, k)})
             missing, unexpected = self.agent.load_state_dict(ck["model"], strict=False)
-            other = [k for k in [*missing, *unexpected] if not k.startswith("clock_decoder.")]
+            other = [k for k in [*missing, *unexpected] if not k.startswith(DECODER_PREFIXES)]
             if other:
                 raise CpgbenchError(f"{self.ckpt_path}: its weights do not fit this config "
                                     f"({', '.join(other[:3])} ...)")
             if not (missing or unexpected):
                 self.opt.load_state_dict(ck["optimizer"])
-            # else: the clock decoder was added or dropped (--change clock_decode): Adam starts afresh over the
-            # new parameter set, the rest (normalizer, counters, RNG) continues
+            # else: a decoder was added or dropped (--change clock_decode / clock_decode_form): Adam starts afresh
+            # over the new parameter set, the rest (normalizer, counters, RNG) continues
             self.norm.load(ck["normalizer"])
             self.update_i, self.timesteps, self.wall = ck["update"], ck["timesteps"], ck["wall_s"]
             torch.set_rng_state(ck["torch_rng"])
@@ -212,8 +221,9 @@ class Trainer:
             buf["policy_omega"] = np.zeros((T, N, 1))
         n_pairs = self.obs_dim // 2
         w_int = intrinsic_weight(cfg, self.timesteps / cfg.timesteps)
-        intr_sum, err_sum, dec_sum = 0.0, 0.0, 0.0
+        intr_sum, err_sum, dec_sum, base_sum = 0.0, 0.0, 0.0, 0.0
         decode = cfg.clock_decode > 0
+        gain = decode and cfg.clock_decode_form == "gain"
         beta = self.beta
         nobs = self.nobs
         # encoder mean of the current observation: computed once per step and reused as next step's mu_t
@@ -268,9 +278,15 @@ class Trainer:
                 else:
                     r_i = -beta * w_int * d2 / static_floor(cfg, self.omega, n_pairs, self.dt)
                 if decode:  # the state each action led to, decoded from the clock alone
-                    dec = clock_decode_error(self.agent.decode_clock(cn, w).numpy(), target)
+                    pred_c = self.agent.decode_clock(cn, w).numpy()
+                    dec = clock_decode_error(pred_c, target)
                     dec_sum += float(dec.mean())
-                    r_i = r_i - cfg.clock_decode * w_int * dec
+                    if gain:  # against the omega-only decoder: pays for what the clock's phase explains
+                        pred_0 = self.agent.decode_omega(w).numpy()
+                        base_sum += float(clock_decode_error(pred_0, target).mean())
+                        r_i = r_i + cfg.clock_decode * w_int * clock_decode_gain(pred_c, pred_0, target)
+                    else:
+                        r_i = r_i - cfg.clock_decode * w_int * dec
                 reward = reward + r_i
                 intr_sum += float(r_i.mean())
             final_v = np.zeros(N)
@@ -320,7 +336,8 @@ class Trainer:
         tracked = use_clock and self.agent.rep is not None and cfg.beta > 0
         return ro, {"intrinsic": intr_sum / T, "intrinsic_weight": w_int,
                     "tracking_error": err_sum / T if tracked else float("nan"), "beta": beta,
-                    "decode_error": dec_sum / T if decode else float("nan")}
+                    "decode_error": dec_sum / T if decode else float("nan"),
+                    "decode_base_error": base_sum / T if gain else float("nan")}
 
     # ------------------------------------------------------------------ loop
     def train(self) -> dict:

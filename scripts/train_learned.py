@@ -15,6 +15,7 @@ def main() -> None:
     from cpgbench.envs import SUPPORTED_ENVS
     from cpgbench.errors import CpgbenchError
     from learned.config import (
+        DECODE_FORMS,
         DEFAULT_RECIPE,
         POLICY_INPUTS,
         PRESETS,
@@ -44,7 +45,8 @@ def main() -> None:
                     help="thesis: as printed (Table 4.2); clock: see README 'The learned family'; clock-fixed "
                          "(default): clock, 2e6 steps, ramp over 15-45 %% of the run, the CVAE policy's encoding at "
                          "the top trained omega, every third checkpoint kept (README 'The default procedure'); "
-                         "clock-decode: clock-fixed with --clock-decode 1 (README 'Decoding the clock')")
+                         "clock-decode: clock-fixed with --clock-decode 1 (README 'Decoding the clock'); "
+                         "clock-gain: the same with --clock-decode-form gain")
     ap.add_argument("--lr", type=float, default=d.lr)
     ap.add_argument("--warmup", type=float, nargs=2, default=None, metavar=("START", "END"),
                     help="non-thesis recipes: ramp the intrinsic term in over these fractions of the run "
@@ -78,7 +80,10 @@ def main() -> None:
                          "clock-fixed: the top trained omega)")
     ap.add_argument("--clock-decode", type=float, default=None, metavar="COEF",
                     help="clock recipe: also pay COEF x the ramp x the error of decoding the next observation from "
-                         "the clock's state alone (0 = off, the default; clock-decode: 1)")
+                         "the clock's state alone (0 = off, the default; clock-decode, clock-gain: 1)")
+    ap.add_argument("--clock-decode-form", choices=DECODE_FORMS, default=None,
+                    help="with --clock-decode: penalty = pay the clock decoder's error (the default); gain = be "
+                         "paid how much less it is than that of a decoder from omega alone (clock-gain)")
     ap.add_argument("--n-steps", type=int, default=d.n_steps)
     ap.add_argument("--num-envs", type=int, default=d.num_envs)
     ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
@@ -98,9 +103,9 @@ def main() -> None:
     ap.add_argument("--out", default=None)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--change", nargs="+", default=(), metavar="FIELD",
-                    help="with --resume: config fields that may differ from the checkpoint's (clock_decode: switch "
-                         "the clock-decoding term on for a run that already walks; recorded in the checkpoint's "
-                         "config_changes)")
+                    help="with --resume: config fields that may differ from the checkpoint's (clock_decode, "
+                         "clock_decode_form: switch the clock-decoding term on for a run that already walks; "
+                         "recorded in the checkpoint's config_changes)")
     a = ap.parse_args()
     over = {"sigma_o": a.sigma_o, "lr": a.lr, "n_steps": a.n_steps,
             "num_envs": a.num_envs, "workers": a.workers, "checkpoint_every": a.checkpoint_every, "seed": a.seed,
@@ -117,7 +122,7 @@ def main() -> None:
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:
         over["omegas"] = tuple(a.omegas)
-    for k in ("timesteps", "beta", "lam", "oscillator", "clock_decode"):
+    for k in ("timesteps", "beta", "lam", "oscillator", "clock_decode", "clock_decode_form"):
         if getattr(a, k) is not None:
             over[k] = getattr(a, k)
     cfg = table_defaults(a.env, a.variant, a.recipe, **over)
