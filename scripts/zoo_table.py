@@ -91,6 +91,8 @@ def row(name: str) -> list[str] | None:
             kind += f", policy's encoding at omega + U(-{cfg['policy_omega_jitter']:g}, {cfg['policy_omega_jitter']:g})"
         if cfg.get("policy_omega_fixed", 0.0):
             kind += f", policy's encoding at omega {cfg['policy_omega_fixed']:g}"
+        if cfg.get("clock_decode", 0.0):
+            kind += f", clock-decoding term {cfg['clock_decode']:g} ({cfg.get('clock_decode_form', 'penalty')})"
         env, form = cfg["env_id"], cfg["oscillator"] if cfg["variant"] != "mlp" else "—"
         p_omega = _p_omega(cfg) if cfg["variant"] != "mlp" else "—"
         budget = f"{prov['timesteps'] / 1e6:.2f}M steps, seed {cfg['seed']}"

@@ -136,6 +136,19 @@ def test_the_runs_switched_to_the_clock_decoding_term_are_the_default_runs():
         assert dataclasses.replace(stored, timesteps=2_000_000, clock_decode=0.0) == _default_config(stored), p
 
 
+def test_the_gain_form_runs_are_the_clock_gain_preset_from_scratch():
+    """zoo/ablation/selection-gain: `train_learned.py --recipe clock-gain --workers 0 --seed S` (session 21): every
+    candidate's config is the preset's, which is the default's but for the clock-decoding term in its gain form."""
+    import dataclasses
+
+    from learned.config import table_defaults
+
+    for p, stored in _window_configs("selection-gain"):
+        assert stored == table_defaults(stored.env_id, stored.variant, "clock-gain", seed=stored.seed,
+                                        workers=stored.workers), p
+        assert dataclasses.replace(stored, clock_decode=0.0, clock_decode_form="penalty") == _default_config(stored)
+
+
 def test_the_runs_continued_to_3_5e6_steps_are_the_default_runs():
     """zoo/ablation/selection-3.5m*: the default procedure's runs resumed with `--timesteps 3500000`: every
     candidate's config is the default's but for the step budget (2e6 up to the resume, 3.5e6 after it)."""
