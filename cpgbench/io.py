@@ -54,6 +54,12 @@ def git_commit() -> str:
         return "unknown"
 
 
+def argv_line() -> str:
+    """This process's arguments as a shell command line (each quoted where needed), so that a command written
+    beside a result reruns verbatim: e.g. ``--group 'walks, one gait' passes``."""
+    return shlex.join(sys.argv)
+
+
 def provenance(**extra) -> dict:
     """Command line, git commit, host facts and the time; ``extra`` (seed, steps, wall time...) added."""
     return {

@@ -32,7 +32,7 @@ def return_at(run_dir: str, at: int) -> tuple[int, float]:
 
 
 def main() -> None:
-    from cpgbench.io import atomic_write_json
+    from cpgbench.io import argv_line, atomic_write_json
     from cpgbench.stats import mean_ci, permutation_pvalue
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -55,7 +55,7 @@ def main() -> None:
     print(f"difference of means {res['runs']['mean'] - res['reference']['mean']:+.1f}; "
           f"two-sided permutation p = {p:.3f}")
     if a.out:
-        atomic_write_json(a.out, {"command": " ".join(sys.argv), "at": a.at, **res})
+        atomic_write_json(a.out, {"command": argv_line(), "at": a.at, **res})
 
 
 if __name__ == "__main__":

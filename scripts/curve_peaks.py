@@ -17,7 +17,7 @@ from _cli import run  # noqa: E402
 
 
 def main() -> None:
-    from cpgbench.io import atomic_write_json
+    from cpgbench.io import argv_line, atomic_write_json
     from learned.curves import peak_and_final, read_curve
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -34,7 +34,7 @@ def main() -> None:
         print(f"{d:<40} {r['peak']:8.1f} {r['peak_at']:10,d} {r['weight_at_peak']:6.2f} {r['final']:8.1f} "
               f"{r['final_at']:10,d} {r['final_over_peak']:10.2f}")
     if a.out:
-        atomic_write_json(a.out, {"command": " ".join(sys.argv), "column": a.column, "window": a.window,
+        atomic_write_json(a.out, {"command": argv_line(), "column": a.column, "window": a.window,
                                   "runs": res})
 
 

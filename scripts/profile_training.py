@@ -50,7 +50,7 @@ def main() -> None:
     import pstats
     import tempfile
 
-    from cpgbench.io import atomic_write_json
+    from cpgbench.io import argv_line, atomic_write_json
     from learned.config import table_defaults
     from learned.trainer import Trainer
 
@@ -86,7 +86,7 @@ def main() -> None:
         rows.append({"phase": k, "seconds": t[k], "us_per_step": us, "share": t[k] / total})
         print(f"  {k:<52} {us:8.0f} us/step {100 * t[k] / total:6.1f} %")
     if a.out:
-        atomic_write_json(a.out, {"command": " ".join(sys.argv), "config": cfg.to_dict(), "phases": rows})
+        atomic_write_json(a.out, {"command": argv_line(), "config": cfg.to_dict(), "phases": rows})
 
 
 if __name__ == "__main__":

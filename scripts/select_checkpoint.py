@@ -51,7 +51,7 @@ def main() -> None:
 
     from cpgbench.errors import CpgbenchError
     from cpgbench.executor import EXECUTORS, make_executor
-    from cpgbench.io import atomic_write_json, atomic_write_text
+    from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
     from learned.analysis import Criteria
     from learned.selection import (
         DEFAULT_CANDIDATES,
@@ -128,7 +128,7 @@ def main() -> None:
             held = _checked(c, p, f"{labels[i]}-ho", a, crit, h_first, h_seeds, ex, a.out)
     cands = [summary_row(r, crit.walk_omegas) for r in rows]
     held_s = summary_row(held, crit.walk_omegas) if held else None
-    sel = {"command": " ".join(sys.argv), "rule": RULE, "selection_reset_seeds": list(range(n_sel)),
+    sel = {"command": argv_line(), "rule": RULE, "selection_reset_seeds": list(range(n_sel)),
            "stages": a.stages,
            "heldout_reset_seeds": list(range(h_first, h_first + h_seeds)), "candidates": cands,
            "chosen": None if i is None else labels[i], "heldout": held_s,

@@ -221,10 +221,13 @@ def test_train_learned_default_is_the_clock_fixed_procedure(tmp_path):
 @pytest.mark.sim
 def test_spectrum_of_the_shipped_default_policy_is_at_the_clock(tmp_path):
     """zoo/ant-cvae-default modulates: at an untrained and a trained omega most of its action power lies at
-    cycle_omega and the actions peak there; the script writes its json, csv, md and png."""
+    cycle_omega and the actions peak there; the script writes its json, csv, md and png, and the command it
+    writes beside them reruns verbatim (a group name with a space and a comma stays one argument)."""
+    import shlex
+
     ck = os.path.join(ROOT, "zoo", "ant-cvae-default", "checkpoint.pt")
-    script("spectrum.py", "--checkpoint", ck, "--label", "default", "--group", "shipped", "--omegas", 15, 25,
-           "--steps", 500, "--out", tmp_path)
+    script("spectrum.py", "--checkpoint", ck, "--label", "default", "--group", "shipped, default", "--omegas", 15,
+           25, "--steps", 500, "--out", tmp_path)
     rows = json.loads((tmp_path / "spectrum.json").read_text())["rows"]
     assert [r["omega"] for r in rows] == [15.0, 25.0]
     for r in rows:
@@ -232,4 +235,8 @@ def test_spectrum_of_the_shipped_default_policy_is_at_the_clock(tmp_path):
         assert r["state_share_cycle"] > 0.8, r
         assert r["obs_phase_r2"] > 0.4, r  # its observation is largely a function of the clock's phase
     assert len(list(csv.DictReader(open(tmp_path / "spectrum.csv")))) == 2
-    assert "| shipped | 1 |" in (tmp_path / "spectrum.md").read_text() and (tmp_path / "spectrum.png").exists()
+    md = (tmp_path / "spectrum.md").read_text()
+    assert "| shipped, default | 1 |" in md and (tmp_path / "spectrum.png").exists()
+    argv = shlex.split(md.split("`")[1])
+    assert argv[argv.index("--group") + 1] == "shipped, default"
+    assert json.loads((tmp_path / "spectrum.json").read_text())["command"] == md.split("`")[1].removeprefix("python ")
