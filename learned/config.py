@@ -205,6 +205,9 @@ class TrainConfig:
         if self.clock_decode_form not in DECODE_FORMS:
             raise CpgbenchError(f"unknown clock-decoding form {self.clock_decode_form!r}; choose one of "
                                 f"{', '.join(DECODE_FORMS)}")
+        if self.clock_decode_form != "penalty" and self.clock_decode <= 0:
+            raise CpgbenchError(f"the clock-decoding form {self.clock_decode_form!r} needs the term: give "
+                                "--clock-decode COEF > 0")
         if self.clock_decode > 0 and self.beta <= 0:
             raise CpgbenchError("a clock-decoding term is paid beside the intrinsic term: it needs beta > 0")
         if (self.num_envs * self.n_steps) % self.minibatches:

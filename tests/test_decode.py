@@ -126,6 +126,8 @@ def test_configs_and_the_preset():
     assert build_agent(h).clock_decoder is not None and build_agent(h).omega_decoder is not None
     with pytest.raises(CpgbenchError, match="unknown clock-decoding form 'bonus'"):
         TrainConfig(recipe="clock", clock_decode=1.0, clock_decode_form="bonus")
+    with pytest.raises(CpgbenchError, match="form 'gain' needs the term"):  # a form without its term does nothing
+        TrainConfig(recipe="clock", clock_decode_form="gain")
 
 
 @pytest.mark.slow

@@ -131,6 +131,7 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
      "--change needs --resume on one run"),
     (["train_learned.py", "--recipe", "thesis", "--clock-decode", "1", "--out", "/tmp/x"],
      "clock-decoding term needs the clock recipe"),
+    (["train_learned.py", "--clock-decode-form", "gain", "--out", "/tmp/x"], "form 'gain' needs the term"),
     (["train_learned.py", "--keep-every", "15", "--out", "/tmp/x"], "multiple of --checkpoint-every"),
     (["train_learned.py", "--keep-every", "15", "--seeds", "0", "1", "--out", "/tmp/x"],
      "multiple of --checkpoint-every"),
