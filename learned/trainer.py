@@ -282,9 +282,9 @@ class Trainer:
                     dec = clock_decode_error(pred_c, target)
                     dec_sum += float(dec.mean())
                     if gain:  # against the omega-only decoder: pays for what the clock's phase explains
-                        pred_0 = self.agent.decode_omega(w).numpy()
-                        base_sum += float(clock_decode_error(pred_0, target).mean())
-                        r_i = r_i + cfg.clock_decode * w_int * clock_decode_gain(pred_c, pred_0, target)
+                        g = clock_decode_gain(pred_c, self.agent.decode_omega(w).numpy(), target)
+                        base_sum += float((g + dec).mean())  # the omega-only decoder's error, e_0 = gain + e_c
+                        r_i = r_i + cfg.clock_decode * w_int * g
                     else:
                         r_i = r_i - cfg.clock_decode * w_int * dec
                 reward = reward + r_i
