@@ -117,6 +117,19 @@ def check_keep_every(keep_every: int, checkpoint_every: int) -> int:
     return keep_every
 
 
+def budget_change(old: TrainConfig, new: TrainConfig, at: int) -> dict:
+    """The record of a resume at ``at`` steps that changes the run's budget (``--timesteps``) from ``old``'s to
+    ``new``'s, refused where the schedule would jump there: the ramp's weight (a fraction of the budget) or an
+    annealed rate.  A budget that changes after the ramp has ended keeps every later weight at 1."""
+    w_old, w_new = intrinsic_weight(old, at / old.timesteps), intrinsic_weight(new, at / new.timesteps)
+    if new.anneal_lr or abs(w_old - w_new) > 1e-9:
+        what = ("the annealed learning rate" if new.anneal_lr
+                else f"the intrinsic ramp's weight ({w_old:.3f} -> {w_new:.3f})")
+        raise CpgbenchError(f"--timesteps {new.timesteps} at a resume from {at} steps of {old.timesteps} would change "
+                            f"{what}; resume with --timesteps {old.timesteps}")
+    return {"timesteps": at, "field": "timesteps", "from": old.timesteps, "to": new.timesteps}
+
+
 class Trainer:
     def __init__(self, cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True,
                  keep_every: int = 0, change: tuple[str, ...] = ()):
@@ -144,6 +157,8 @@ class Trainer:
             ck = load_checkpoint(self.ckpt_path, expect=cfg, allow=change)
             self.changes = list(ck.get("config_changes", []))
             old_cfg = ck["config_obj"]
+            if old_cfg.timesteps != cfg.timesteps:  # a longer (or shorter) budget: recorded, if the schedule holds
+                self.changes.append(budget_change(old_cfg, cfg, ck["timesteps"]))
             for k in change:
                 if getattr(old_cfg, k) != getattr(cfg, k):
                     self.changes.append({"timesteps": ck["timesteps"], "field": k, "from": getattr(old_cfg, k),

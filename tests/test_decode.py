@@ -172,13 +172,15 @@ def test_the_term_is_paid_logged_fitted_checkpointed_and_resumed(tmp_path):
     rows = list(csv.DictReader(open(tmp_path / "off" / "progress.csv")))
     assert rows[0]["decode_error"] == "nan" and 0 < float(rows[1]["decode_error"]) <= DECODE_CLIP
     ck = torch.load(tmp_path / "off" / "checkpoint.pt", weights_only=True)
-    assert ck["config_changes"] == [{"timesteps": 128, "field": "clock_decode", "from": 0.0, "to": 1.0}]
+    assert ck["config_changes"] == [{"timesteps": 128, "field": "timesteps", "from": 128, "to": 256},
+                                    {"timesteps": 128, "field": "clock_decode", "from": 0.0, "to": 1.0}]
     assert any(k.startswith("clock_decoder.") for k in ck["model"]) and ck["config"]["clock_decode"] == 1.0
     # and off again: the decoder is dropped, both changes recorded
     train(replace(on, clock_decode=0.0, timesteps=384), str(tmp_path / "off"), resume=True, progress=False,
           change=("clock_decode",))
     ck = torch.load(tmp_path / "off" / "checkpoint.pt", weights_only=True)
-    assert [c["to"] for c in ck["config_changes"]] == [1.0, 0.0] and ck["config_changes"][1]["timesteps"] == 256
+    decode = [c for c in ck["config_changes"] if c["field"] == "clock_decode"]
+    assert [c["to"] for c in decode] == [1.0, 0.0] and decode[1]["timesteps"] == 256
     assert not any(k.startswith("clock_decoder.") for k in ck["model"])
 
 
@@ -203,6 +205,6 @@ def test_the_gain_form_is_paid_logged_fitted_and_switched_on_at_a_resume(tmp_pat
     assert row["decode_base_error"] == "nan"
     train(cfg, str(tmp_path / "switch"), resume=True, progress=False, change=("clock_decode_form",))
     ck = torch.load(tmp_path / "switch" / "checkpoint.pt", weights_only=True)
-    assert ck["config_changes"] == [{"timesteps": 128, "field": "clock_decode_form", "from": "penalty",
-                                     "to": "gain"}]
+    assert ck["config_changes"] == [{"timesteps": 128, "field": "timesteps", "from": 128, "to": 256},
+                                    {"timesteps": 128, "field": "clock_decode_form", "from": "penalty", "to": "gain"}]
     assert any(k.startswith("omega_decoder.") for k in ck["model"])
