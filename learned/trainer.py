@@ -119,14 +119,14 @@ def check_keep_every(keep_every: int, checkpoint_every: int) -> int:
 
 def budget_change(old: TrainConfig, new: TrainConfig, at: int) -> dict:
     """The record of a resume at ``at`` steps that changes the run's budget (``--timesteps``) from ``old``'s to
-    ``new``'s, refused where the schedule would jump there: the ramp's weight (a fraction of the budget) or an
-    annealed rate.  A budget that changes after the ramp has ended keeps every later weight at 1."""
+    ``new``'s, refused where the intrinsic ramp's weight (a fraction of the budget) would jump there.  A budget that
+    changes after the ramp has ended keeps every later weight at 1; an annealed rate is stretched from the update
+    it resumes at (README, ``--anneal-lr``)."""
     w_old, w_new = intrinsic_weight(old, at / old.timesteps), intrinsic_weight(new, at / new.timesteps)
-    if new.anneal_lr or abs(w_old - w_new) > 1e-9:
-        what = ("the annealed learning rate" if new.anneal_lr
-                else f"the intrinsic ramp's weight ({w_old:.3f} -> {w_new:.3f})")
+    if abs(w_old - w_new) > 1e-9:
         raise CpgbenchError(f"--timesteps {new.timesteps} at a resume from {at} steps of {old.timesteps} would change "
-                            f"{what}; resume with --timesteps {old.timesteps}")
+                            f"the intrinsic ramp's weight ({w_old:.3f} -> {w_new:.3f}); resume with --timesteps "
+                            f"{old.timesteps}, or once the ramp has ended")
     return {"timesteps": at, "field": "timesteps", "from": old.timesteps, "to": new.timesteps}
 
 

@@ -103,7 +103,7 @@ def main() -> None:
     ap.add_argument("--out", default=None)
     ap.add_argument("--resume", action="store_true",
                     help="continue OUT/checkpoint.pt; a new --timesteps extends the budget (recorded in "
-                         "config_changes; refused where the ramp's weight or an annealed rate would jump)")
+                         "config_changes; refused where the intrinsic ramp's weight would jump)")
     ap.add_argument("--change", nargs="+", default=(), metavar="FIELD",
                     help="with --resume: config fields that may differ from the checkpoint's (clock_decode, "
                          "clock_decode_form: switch the clock-decoding term on for a run that already walks; "

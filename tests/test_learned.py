@@ -132,19 +132,20 @@ def test_intrinsic_weight_ramp_and_its_ablation():
     assert intrinsic_weight(TrainConfig(recipe="thesis"), 0.0) == 1.0
 
 
-def test_a_longer_budget_at_a_resume_is_recorded_and_refused_where_the_schedule_would_jump():
+def test_a_longer_budget_at_a_resume_is_recorded_and_refused_where_the_ramp_would_jump():
     from learned.trainer import budget_change
     old = TrainConfig(recipe="clock", timesteps=2_000_000, warmup_start=0.15, warmup_end=0.45)
     new = TrainConfig(recipe="clock", timesteps=3_500_000, warmup_start=0.15, warmup_end=0.45)
     # at 2e6 the ramp has ended under both budgets (progress 1.0 and 0.57): the weight stays 1
     assert budget_change(old, new, 2_000_000) == {"timesteps": 2_000_000, "field": "timesteps",
                                                   "from": 2_000_000, "to": 3_500_000}
-    # mid-ramp (0.6M: weight 0.5 of 2e6, 0.071 of 3.5e6) the weight would jump: refused, and with an annealed rate
+    # mid-ramp (0.6M: weight 0.5 of 2e6, 0.071 of 3.5e6) the weight would jump: refused
     with pytest.raises(CpgbenchError, match=r"ramp's weight \(0.500 -> 0.071\); resume with --timesteps 2000000"):
         budget_change(old, new, 600_000)
-    with pytest.raises(CpgbenchError, match="annealed learning rate"):
-        budget_change(TrainConfig(anneal_lr=True), TrainConfig(anneal_lr=True, timesteps=4_000_000), 1_000_000)
-    assert budget_change(TrainConfig(), TrainConfig(timesteps=4_000_000), 1_000_000)["to"] == 4_000_000  # thesis
+    # no ramp (the thesis), or an annealed rate (stretched, as documented): recorded
+    assert budget_change(TrainConfig(), TrainConfig(timesteps=4_000_000), 1_000_000)["to"] == 4_000_000
+    assert budget_change(TrainConfig(anneal_lr=True), TrainConfig(anneal_lr=True, timesteps=4_000_000),
+                         1_000_000)["from"] == 3_000_000
 
 
 def test_learning_rate_is_constant_or_decays_linearly_to_zero():
