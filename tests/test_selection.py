@@ -149,15 +149,16 @@ def test_the_gain_form_runs_are_the_clock_gain_preset_from_scratch():
         assert dataclasses.replace(stored, clock_decode=0.0, clock_decode_form="penalty") == _default_config(stored)
 
 
-def test_the_runs_continued_to_3_5e6_steps_are_the_default_runs():
-    """zoo/ablation/selection-3.5m*: the default procedure's runs resumed with `--timesteps 3500000`: every
-    candidate's config is the default's but for the step budget (2e6 up to the resume, 3.5e6 after it)."""
+def _continued_configs(pattern: str, min_runs: int):
+    """(path, config) of every candidate of the stored selections zoo/ablation/PATTERN/* of runs resumed from 2e6 to
+    3.5e6 steps with `--timesteps 3500000 --resume`, checked to carry the budget of its segment (2e6 up to the
+    resume, 3.5e6 after it) and returned with the budget set back to 2e6."""
     import dataclasses
 
     from learned.config import TrainConfig
 
-    selections = _stored_selections("selection-3.5m*")
-    assert len(selections) >= 6
+    selections = _stored_selections(pattern)
+    assert len(selections) >= min_runs
     for p, sel in selections:
         budgets = set()
         for label, cfg in sel["configs"].items():
@@ -165,5 +166,22 @@ def test_the_runs_continued_to_3_5e6_steps_are_the_default_runs():
             budgets.add(stored.timesteps)
             steps = next(c["timesteps"] for c in sel["candidates"] if c["label"] == label)
             assert stored.timesteps == (2_000_000 if steps <= 2_000_000 else 3_500_000), (p, label)
-            assert dataclasses.replace(stored, timesteps=2_000_000) == _default_config(stored), p
+            yield p, dataclasses.replace(stored, timesteps=2_000_000)
         assert 3_500_000 in budgets, p
+
+
+def test_the_runs_continued_to_3_5e6_steps_are_the_default_runs():
+    """zoo/ablation/selection-3.5m*: the default procedure's runs resumed with `--timesteps 3500000`: every
+    candidate's config is the default's but for the step budget (2e6 up to the resume, 3.5e6 after it)."""
+    for p, stored in _continued_configs("selection-3.5m*", min_runs=6):
+        assert stored == _default_config(stored), p
+
+
+def test_the_gain_form_runs_continued_to_3_5e6_steps_are_the_clock_gain_runs():
+    """zoo/ablation/selection-gain-3.5m*: the clock-gain runs of session 21 resumed with `--recipe clock-gain
+    --timesteps 3500000 --resume` (session 22): every candidate's config is the preset's but for the budget."""
+    from learned.config import table_defaults
+
+    for p, stored in _continued_configs("selection-gain-3.5m*", min_runs=6):
+        assert stored == table_defaults(stored.env_id, stored.variant, "clock-gain", seed=stored.seed,
+                                        workers=stored.workers), p
