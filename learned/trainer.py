@@ -157,7 +157,7 @@ class Trainer:
             ck = load_checkpoint(self.ckpt_path, expect=cfg, allow=change)
             self.changes = list(ck.get("config_changes", []))
             old_cfg = ck["config_obj"]
-            if old_cfg.timesteps != cfg.timesteps:  # a longer (or shorter) budget: recorded, if the schedule holds
+            if old_cfg.timesteps != cfg.timesteps:  # another budget: recorded, refused where the ramp would jump
                 self.changes.append(budget_change(old_cfg, cfg, ck["timesteps"]))
             for k in change:
                 if getattr(old_cfg, k) != getattr(cfg, k):
