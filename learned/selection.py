@@ -10,7 +10,9 @@ seeds are checked again on the next stage's; :func:`merge_stages` makes one row 
 
 from __future__ import annotations
 
+import math
 import os
+import statistics
 
 RULE = ("among the candidates that pass every bar on the selection reset seeds, the one with the largest "
         "worst-case progress over the walk omegas (ties: the earliest); when none passes, none is chosen")
@@ -73,6 +75,33 @@ def summary_row(row: dict, walk_omegas) -> dict:
             "monotonic": bool(trk.get("monotonic")),
             **{k: bool(row[k]) for k in ("walks", "modulates", "rotates", "passes")},
             **({"stage_passes": row["stage_passes"]} if "stage_passes" in row else {})}
+
+
+VEER_TURN = math.pi / 2  # rad: a cell whose mean |net turn| reaches this ends facing across or away from the target
+SHORT_PATH = 10.0  # m: a cell whose mean path is shorter than this barely moved
+FAILURE_MODES = ("fell", "veered", "short", "other")
+
+
+def failure_modes(rows: list[dict], omegas, min_progress: float = 500.0) -> dict:
+    """Why the cells (one check row at one omega) at ``omegas`` miss issue 6's walk bar (``min_progress`` on every
+    reset seed, no fall).  Each failing cell counts once, in the first mode it shows: *fell* (a fall on any reset
+    seed), *veered* (mean |net turn| >= :data:`VEER_TURN`: the gait goes on, off the target), *short* (mean path
+    < :data:`SHORT_PATH`: barely moved) or *other* (kept the heading and moved, too slowly).  Returns, for the
+    failing and the walking cells, the count, the count per mode (failing) and the median path and |net turn|."""
+    out = {}
+    cells = [r["per_omega"][float(w)] for r in rows for w in omegas]
+    for kind in ("fails", "walks"):
+        c = [v for v in cells if (v["min_progress"] >= min_progress and v["falls"] == 0) == (kind == "walks")]
+        out[kind] = {"cells": len(c),
+                     "median_path_m": statistics.median(v["path_length"] for v in c) if c else None,
+                     "median_abs_turn_rad": statistics.median(v["abs_net_turn"] for v in c) if c else None}
+    fails = [v for v in cells if not (v["min_progress"] >= min_progress and v["falls"] == 0)]
+    modes = dict.fromkeys(FAILURE_MODES, 0)
+    for v in fails:
+        modes["fell" if v["falls"] else "veered" if v["abs_net_turn"] >= VEER_TURN
+              else "short" if v["path_length"] < SHORT_PATH else "other"] += 1
+    out["fails"]["modes"] = modes
+    return out
 
 
 def selection_plot(candidates: list[dict], chosen: int | None, heldout: dict | None, path: str, title: str,

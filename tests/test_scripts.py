@@ -109,6 +109,16 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     summ = json.loads((tmp_path / "sum" / "summary.json").read_text())
     assert (summ["passes_heldout"], summ["of"]) == (int(sel["passes_heldout"]), 1)
     assert "1 of 2: 1.50M" in (tmp_path / "sum" / "summary.md").read_text()
+    # why stage-1 cells miss the walk bar: every stage-1 cell at a walk omega counted once, trained or between
+    stage1 = [r for r in json.loads((tmp_path / "check.json").read_text())["runs"] if r["first_seed"] == 0]
+    walk, bar = [str(w) for w in stage1[0]["criteria"]["walk_omegas"]], stage1[0]["criteria"]["min_progress"]
+    fm = summ["failure_modes"][os.path.basename(tmp_path)]
+    assert fm["trained"]["omegas"] == [w for w in sel["configs"]["t-1.499M"]["omegas"] if str(w) in walk]
+    assert sum(fm[k][g]["cells"] for k in fm for g in ("fails", "walks")) == len(stage1) * len(walk)
+    assert sum(fm[k]["walks"]["cells"] for k in fm) == sum(
+        r["per_omega"][w]["min_progress"] >= bar and r["per_omega"][w]["falls"] == 0 for r in stage1 for w in walk)
+    assert all(sum(fm[k]["fails"]["modes"].values()) == fm[k]["fails"]["cells"] for k in fm)
+    assert "Why stage-1 cells miss the walk bar" in (tmp_path / "sum" / "summary.md").read_text()
 
 
 @pytest.mark.parametrize("args, message", [

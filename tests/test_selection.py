@@ -6,9 +6,10 @@ import pytest
 
 from cpgbench.errors import CpgbenchError
 from learned.analysis import row_from_json
-from learned.selection import choose, kept_candidates, merge_stages, summary_row, worst_progress
+from learned.selection import choose, failure_modes, kept_candidates, merge_stages, summary_row, worst_progress
 
 W = (10.0, 15.0, 20.0, 25.0)
+ZOO = os.path.join(os.path.dirname(__file__), "..", "zoo", "ablation")
 
 
 def row(progress, passes, label="r"):
@@ -53,13 +54,47 @@ def test_merge_stages_passes_only_through_every_stage_and_takes_the_worst_margin
     assert choose([merge_stages([a, b]), merge_stages([b, a]), merge_stages([row([2000] * 4, True), None])], W) == 0
 
 
+def test_failure_modes_counts_each_failing_cell_once_in_its_first_mode():
+    def cell(prog, falls, path, turn):
+        return {"min_progress": prog, "falls": falls, "path_length": path, "abs_net_turn": turn}
+    r = {"per_omega": {10.0: cell(900, 0, 25.0, 0.2),     # walks
+                       15.0: cell(100, 1, 30.0, 3.0),     # fell (first mode, though it also veered)
+                       20.0: cell(300, 0, 14.0, 2.0),     # veered: kept moving, turned past pi/2
+                       25.0: cell(700, 1, 20.0, 0.1)}}    # enough progress but a fall: fails, fell
+    r2 = {"per_omega": {10.0: cell(499.9, 0, 4.0, 0.3),  # short
+                        15.0: cell(450, 0, 12.0, 1.5),    # other: moved, held the heading, too slow
+                        20.0: cell(500, 0, 18.0, 0.4),    # exactly the bar: walks
+                        25.0: cell(-50, 0, 9.0, 1.5708)}}  # veered before short
+    f = failure_modes([r, r2], W)
+    assert f["fails"]["modes"] == {"fell": 2, "veered": 2, "short": 1, "other": 1} and f["fails"]["cells"] == 6
+    assert f["walks"]["cells"] == 2 and f["walks"]["median_path_m"] == 21.5
+    assert f["fails"]["median_abs_turn_rad"] == pytest.approx((1.5 + 1.5708) / 2)
+    only = failure_modes([r], (15.0, 20.0))  # just the omegas asked for
+    assert only["walks"] == {"cells": 0, "median_path_m": None, "median_abs_turn_rad": None}
+    assert only["fails"]["modes"] == {"fell": 1, "veered": 1, "short": 0, "other": 0}
+    assert failure_modes([r], W, min_progress=950)["fails"]["cells"] == 4
+
+
+def test_the_gain_form_runs_at_3_5e6_fail_between_the_trained_omegas_by_veering():
+    """zoo/ablation/README.md, session 22: of the stage-1 cells at omega 15 and 20 of the 39 candidates past 2e6
+    steps, 56 miss the walk bar; none falls, 45 veer (|net turn| >= pi/2)."""
+    import glob
+    import json
+
+    rows = [row_from_json(r) for f in sorted(glob.glob(os.path.join(ZOO, "selection-gain-3.5m", "*", "check.json")))
+            for r in json.load(open(f))["runs"] if r["first_seed"] == 0 and r["timesteps"] > 2_000_000]
+    f = failure_modes(rows, (15.0, 20.0))
+    assert len(rows) == 39 and f["fails"]["cells"] == 56 and f["walks"]["cells"] == 22
+    assert f["fails"]["modes"] == {"fell": 0, "veered": 45, "short": 8, "other": 3}
+    assert round(f["fails"]["median_abs_turn_rad"], 2) == 2.70 and round(f["walks"]["median_abs_turn_rad"], 2) == 0.45
+
+
 def _stored_selections(pattern: str) -> list[tuple[str, dict]]:
     """(path, selection.json) of each zoo/ablation/PATTERN/*/selection.json."""
     import glob
     import json
 
-    root = os.path.join(os.path.dirname(__file__), "..", "zoo", "ablation")
-    return [(p, json.load(open(p))) for p in sorted(glob.glob(os.path.join(root, pattern, "*", "selection.json")))]
+    return [(p, json.load(open(p))) for p in sorted(glob.glob(os.path.join(ZOO, pattern, "*", "selection.json")))]
 
 
 def _window_configs(pattern: str, min_runs: int = 3):
