@@ -184,6 +184,19 @@ def test_the_gain_form_runs_are_the_clock_gain_preset_from_scratch():
         assert dataclasses.replace(stored, clock_decode=0.0, clock_decode_form="penalty") == _default_config(stored)
 
 
+def test_the_gain_form_runs_with_steering_practice_are_the_clock_gain_preset_with_a_target_angle():
+    """zoo/ablation/selection-gainsteer: `train_learned.py --recipe clock-gain --target-angle 0.785 --workers 0
+    --seed S` (session 23): every candidate's config is the clock-gain preset's but for the walk target's angle."""
+    import dataclasses
+
+    from learned.config import table_defaults
+
+    for p, stored in _window_configs("selection-gainsteer"):
+        assert stored.target_angle == 0.785, p
+        assert dataclasses.replace(stored, target_angle=0.0) == table_defaults(
+            stored.env_id, stored.variant, "clock-gain", seed=stored.seed, workers=stored.workers), p
+
+
 def _continued_configs(pattern: str, min_runs: int):
     """(path, config) of every candidate of the stored selections zoo/ablation/PATTERN/* of runs resumed from 2e6 to
     3.5e6 steps with `--timesteps 3500000 --resume`, checked to carry the budget of its segment (2e6 up to the
