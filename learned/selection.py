@@ -88,16 +88,16 @@ def failure_modes(rows: list[dict], omegas, min_progress: float = 500.0) -> dict
     seed), *veered* (mean |net turn| >= :data:`VEER_TURN`: the gait goes on, off the target), *short* (mean path
     < :data:`SHORT_PATH`: barely moved) or *other* (kept the heading and moved, too slowly).  Returns, for the
     failing and the walking cells, the count, the count per mode (failing) and the median path and |net turn|."""
-    out = {}
     cells = [r["per_omega"][float(w)] for r in rows for w in omegas]
+    walks = [v["min_progress"] >= min_progress and v["falls"] == 0 for v in cells]
+    out = {}
     for kind in ("fails", "walks"):
-        c = [v for v in cells if (v["min_progress"] >= min_progress and v["falls"] == 0) == (kind == "walks")]
+        c = [v for v, ok in zip(cells, walks) if ok == (kind == "walks")]
         out[kind] = {"cells": len(c),
                      "median_path_m": statistics.median(v["path_length"] for v in c) if c else None,
                      "median_abs_turn_rad": statistics.median(v["abs_net_turn"] for v in c) if c else None}
-    fails = [v for v in cells if not (v["min_progress"] >= min_progress and v["falls"] == 0)]
     modes = dict.fromkeys(FAILURE_MODES, 0)
-    for v in fails:
+    for v in (v for v, ok in zip(cells, walks) if not ok):
         modes["fell" if v["falls"] else "veered" if v["abs_net_turn"] >= VEER_TURN
               else "short" if v["path_length"] < SHORT_PATH else "other"] += 1
     out["fails"]["modes"] = modes

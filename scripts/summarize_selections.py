@@ -54,7 +54,7 @@ def failures(checks: list[list[dict]], sels: list[dict], names: list[str], after
     """The failure-mode table (learned.selection.failure_modes) of each run's stage-1 cells past ``after`` steps,
     at its trained walk omegas and between them, with a line over all runs when there are several; and the
     same as a dict."""
-    from learned.selection import FAILURE_MODES, VEER_TURN, failure_modes
+    from learned.selection import FAILURE_MODES, SHORT_PATH, VEER_TURN, failure_modes
 
     per_run = {n: _groups(rows, s, after) for n, rows, s in zip(names, checks, sels)}
     if len(names) > 1:
@@ -79,8 +79,8 @@ def failures(checks: list[list[dict]], sels: list[dict], names: list[str], after
     note = (f"\nStage-1 cells (one candidate at one omega, reset seeds from 0"
             f"{f', candidates past {after:,} steps' if after else ''}) that miss the walk bar ({min_progress:g} on "
             f"every reset seed, no fall), each counted once in its first mode: fell (a fall on any reset seed), "
-            f"veered (mean |net turn| >= {VEER_TURN:.2f} rad), short (mean path < 10 m), other (moved, kept the "
-            f"heading, too slowly).\n")
+            f"veered (mean |net turn| >= {VEER_TURN:.2f} rad), short (mean path < {SHORT_PATH:g} m), other (moved, "
+            f"kept the heading, too slowly).\n")
     return "\n".join(lines) + "\n" + note, out
 
 
