@@ -234,10 +234,15 @@ def row_from_json(row: dict) -> dict:
     return row
 
 
+def walks_at(cell: dict, min_progress: float) -> bool:
+    """Issue 6's walk bar at one omega (a check row's ``per_omega`` entry): ``min_progress`` on every reset seed,
+    no fall."""
+    return bool(cell["min_progress"] >= min_progress and cell["falls"] == 0)
+
+
 def score(per_omega: dict, trk: dict, rot: dict, criteria: Criteria) -> dict[str, bool]:
     """The verdicts: walks, modulates, rotates, and passes (all three)."""
-    walks = all(w in per_omega and per_omega[w]["min_progress"] >= criteria.min_progress
-                and per_omega[w]["falls"] == 0 for w in criteria.walk_omegas)
+    walks = all(w in per_omega and walks_at(per_omega[w], criteria.min_progress) for w in criteria.walk_omegas)
     slope = trk.get("slope_vs_cycle", float("nan"))
     modulates = bool(trk.get("monotonic")) and bool(np.isfinite(slope)) and slope >= criteria.min_slope
     rotates = bool(rot) and all(v["rotation_rel_err"] <= criteria.max_rotation_err

@@ -88,8 +88,10 @@ def failure_modes(rows: list[dict], omegas, min_progress: float = 500.0) -> dict
     seed), *veered* (mean |net turn| >= :data:`VEER_TURN`: the gait goes on, off the target), *short* (mean path
     < :data:`SHORT_PATH`: barely moved) or *other* (kept the heading and moved, too slowly).  Returns, for the
     failing and the walking cells, the count, the count per mode (failing) and the median path and |net turn|."""
+    from learned.analysis import walks_at
+
     cells = [r["per_omega"][float(w)] for r in rows for w in omegas]
-    walks = [v["min_progress"] >= min_progress and v["falls"] == 0 for v in cells]
+    walks = [walks_at(v, min_progress) for v in cells]
     out = {}
     for kind in ("fails", "walks"):
         c = [v for v, ok in zip(cells, walks) if ok == (kind == "walks")]

@@ -58,7 +58,7 @@ def failures(checks: list[list[dict]], sels: list[dict], names: list[str], after
 
     per_run = {n: _groups(rows, s, after) for n, rows, s in zip(names, checks, sels)}
     if len(names) > 1:
-        per_run[f"all {len(names)} runs"] = {k: [r for g in list(per_run.values()) for r in g[k]]
+        per_run[f"all {len(names)} runs"] = {k: [r for g in per_run.values() for r in g[k]]
                                              for k in ("trained", "between")}
     head = ["run", "omegas", "candidates", "cells", "walk", "fail: " + " / ".join(FAILURE_MODES),
             "failing: median path m / abs turn rad", "walking: median path m / abs turn rad"]
