@@ -133,3 +133,26 @@ def selection_plot(candidates: list[dict], chosen: int | None, heldout: dict | N
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     save(fig, path)
+
+
+def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The exact (Clopper-Pearson) two-sided interval for a pass rate from ``k`` passing runs of ``n``: the
+    rates p at which P(X >= k) and P(X <= k) for X ~ Binomial(n, p) each reach (1 - confidence) / 2, found by
+    bisection on the binomial CDF (no scipy).  (0, upper) for k = 0 and (lower, 1) for k = n."""
+    if not 0 <= k <= n or n < 1:
+        raise ValueError(f"need 0 <= k <= n and n >= 1, got k={k}, n={n}")
+    tail = (1.0 - confidence) / 2
+
+    def cdf(j: int, p: float) -> float:  # P(X <= j)
+        return sum(math.comb(n, i) * p**i * (1 - p) ** (n - i) for i in range(j + 1))
+
+    def solve(f) -> float:  # the p in (0, 1) where the increasing f crosses 0
+        lo, hi = 0.0, 1.0
+        for _ in range(60):
+            mid = (lo + hi) / 2
+            lo, hi = (mid, hi) if f(mid) < 0 else (lo, mid)
+        return (lo + hi) / 2
+
+    lower = 0.0 if k == 0 else solve(lambda p: (1 - cdf(k - 1, p)) - tail)  # P(X >= k) rises with p
+    upper = 1.0 if k == n else solve(lambda p: tail - cdf(k, p))  # P(X <= k) falls with p
+    return lower, upper

@@ -6,6 +6,11 @@ trained omegas and between them: learned.selection.failure_modes).  Reads each D
 DIR/check.json, re-evaluates nothing; writes OUT.md and OUT.json.
 
   python scripts/summarize_selections.py --selection runs/select-a runs/select-b --out zoo/ablation/selection/summary
+  python scripts/summarize_selections.py --arm default runs/select-a-s* --arm gain runs/select-b-s* --out OUT
+
+With --arm NAME DIR... in place of --selection (repeated, one per arm: e.g. the runs of one recipe) it also writes
+a table by arm: runs passing held-out, the pass rate's exact 95 % interval (learned.selection.clopper_pearson) and the
+chance that three runs of the arm all pass at the measured rate; the failure table then pools runs per arm.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _cli import run  # noqa: E402
 
 
-def table(sels: list[dict], names: list[str]) -> str:
+def table(sels: list[dict], names: list[str], totals: bool = True) -> str:
     head = ["run", "candidates (steps)", "pass on selection seeds", "last passes (selection seeds)", "chosen",
             "held-out worst-case progress", "held-out slope", "passes held-out"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -33,33 +38,60 @@ def table(sels: list[dict], names: list[str]) -> str:
                  " / ".join(f"{v:.0f}" for v in h["min_progress"].values()) if h else "—",
                  f"{h['slope']:.2f}" if h else "—", "**yes**" if s["passes_heldout"] else "no"]
         lines.append("| " + " | ".join(cells) + " |")
+    if not totals:  # runs of different arms (or one run under two windows): counted by arm instead
+        return "\n".join(lines) + "\n"
     n = sum(s["passes_heldout"] for s in sels)
     last = sum(bool(s["candidates"]) and s["candidates"][-1]["passes"] for s in sels)
     return ("\n".join(lines) + f"\n\n**{n} of {len(sels)} runs pass on held-out reset seeds** with the chosen "
             f"checkpoint; the last checkpoint alone passes on the selection reset seeds in {last} of {len(sels)}.\n")
 
 
+def arms_table(sels: list[dict], names: list[str], groups: list[str]) -> tuple[str, dict]:
+    """Per arm (in first-seen order): how many of its runs pass held-out, which, the pass rate's exact 95 %
+    interval and the chance that 3 runs all pass at the measured rate; as markdown and as a dict."""
+    from learned.selection import clopper_pearson
+
+    head = ["arm", "runs", "pass held-out", "passing runs", "pass rate (95 % interval)", "3 of 3 at that rate"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out = {}
+    for arm in dict.fromkeys(groups):
+        runs = [(n, s) for n, s, g in zip(names, sels, groups) if g == arm]
+        k, n = sum(s["passes_heldout"] for _, s in runs), len(runs)
+        lo, hi = clopper_pearson(k, n)
+        out[arm] = {"runs": [r for r, _ in runs], "passes_heldout": k, "of": n, "ci95": [lo, hi],
+                    "all_3_pass": (k / n) ** 3}
+        lines.append("| " + " | ".join([
+            arm, ", ".join(os.path.basename(r) for r, _ in runs), f"{k} of {n}",
+            ", ".join(os.path.basename(r) for r, s in runs if s["passes_heldout"]) or "none",
+            f"{k / n:.0%} ({lo:.0%}-{hi:.0%})", f"{(k / n) ** 3:.2f}"]) + " |")
+    return "\n".join(lines) + "\n", out
+
+
 def _groups(rows: list[dict], sel: dict, after: int) -> dict[str, list[dict]]:
     """A run's stage-1 rows (reset seeds from 0) past ``after`` steps, cut to its trained walk omegas and to the
-    walk omegas between them: {"trained": rows, "between": rows}, each row's per_omega only those omegas."""
+    walk omegas between them: {"trained": rows, "between": rows}, each row's per_omega only those omegas.  The
+    trained omegas are the candidates' configs' (or, in selections from before configs were stored, the omegas
+    the check measured the encoded rotation at: the trained ones)."""
     rows = [r for r in rows if r["first_seed"] == 0 and r["timesteps"] > after]
-    trained = {float(w) for c in sel["configs"].values() for w in c["omegas"]}
+    trained = ({float(w) for c in sel["configs"].values() for w in c["omegas"]} if "configs" in sel
+               else {float(w) for r in rows for w in r["rotation"]})  # older selections: the check's trained omegas
     return {k: [{"per_omega": {w: v for w, v in r["per_omega"].items()
                                if w in r["criteria"]["walk_omegas"] and (w in trained) == (k == "trained")}}
                 for r in rows] for k in ("trained", "between")}
 
 
 def failures(checks: list[list[dict]], sels: list[dict], names: list[str], after: int,
-             min_progress: float) -> tuple[str, dict]:
+             min_progress: float, arms: list[str] | None = None) -> tuple[str, dict]:
     """The failure-mode table (learned.selection.failure_modes) of each run's stage-1 cells past ``after`` steps,
-    at its trained walk omegas and between them, with a line over all runs when there are several; and the
-    same as a dict."""
+    at its trained walk omegas and between them, with a line over all runs when there are several (over each
+    arm's runs instead, with ``arms``: one arm name per run); and the same as a dict."""
     from learned.selection import FAILURE_MODES, SHORT_PATH, VEER_TURN, failure_modes
 
     per_run = {n: _groups(rows, s, after) for n, rows, s in zip(names, checks, sels)}
-    if len(names) > 1:
-        per_run[f"all {len(names)} runs"] = {k: [r for g in per_run.values() for r in g[k]]
-                                             for k in ("trained", "between")}
+    pools = ({f"arm {arm}": [n for n, g in zip(names, arms) if g == arm] for arm in dict.fromkeys(arms)} if arms
+             else {f"all {len(names)} runs": list(names)} if len(names) > 1 else {})
+    for pool, members in pools.items():
+        per_run[pool] = {k: [r for m in members for r in per_run[m][k]] for k in ("trained", "between")}
     head = ["run", "omegas", "candidates", "cells", "walk", "fail: " + " / ".join(FAILURE_MODES),
             "failing: median path m / abs turn rad", "walking: median path m / abs turn rad"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -89,12 +121,23 @@ def main() -> None:
     from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--selection", nargs="+", required=True, help="output folders of select_checkpoint.py")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--selection", nargs="+", help="output folders of select_checkpoint.py")
+    src.add_argument("--arm", nargs="+", action="append", metavar=("NAME", "DIR"),
+                     help="an arm's name and its runs' select_checkpoint.py folders (repeat per arm): adds a table "
+                          "by arm and pools the failure table per arm")
     ap.add_argument("--after", type=int, default=0, metavar="STEPS",
                     help="failure modes: only the candidates trained past STEPS steps (e.g. a continued run's "
                          "new ones; default 0, all)")
     ap.add_argument("--out", required=True, help="path prefix: writes OUT.md and OUT.json")
     a = ap.parse_args()
+    a.group = None
+    if a.arm:
+        bad = [arm[0] for arm in a.arm if len(arm) < 2]
+        if bad:
+            raise CpgbenchError(f"--arm {bad[0]!r} names no folder: give --arm NAME DIR [DIR ...]")
+        a.selection = [d for arm in a.arm for d in arm[1:]]
+        a.group = [arm[0] for arm in a.arm for _ in arm[1:]]
     from learned.analysis import row_from_json
 
     sels, checks = [], []
@@ -107,21 +150,29 @@ def main() -> None:
                 into.append(json.load(f))
     checks = [[row_from_json(r) for r in c["runs"]] for c in checks]
     names = [os.path.basename(os.path.normpath(d)) for d in a.selection]
+    if len(set(names)) < len(names):  # the same run selected twice (e.g. two windows): name it by its parent too
+        names = ["/".join(os.path.normpath(d).split(os.sep)[-2:]) for d in a.selection]
+    if len(set(names)) < len(names):  # the same folder twice: number them
+        names = [f"{n} [{i + 1}]" for i, n in enumerate(names)]
     seeds = sorted({(tuple(s["selection_reset_seeds"]), tuple(s["heldout_reset_seeds"])) for s in sels})
     md = (f"Generated by `python {argv_line()}`\n\nRule: {sels[0]['rule']}.\n\n"
-          + "".join(f"Selection reset seeds {', '.join(map(str, a))}; held-out {', '.join(map(str, b))}.\n\n"
-                    for a, b in seeds) + table(sels, names))
+          + "".join(f"Selection reset seeds {', '.join(map(str, sel_s))}; held-out {', '.join(map(str, ho_s))}.\n\n"
+                    for sel_s, ho_s in seeds) + table(sels, names, totals=not a.group))
+    arms_md, arms = arms_table(sels, names, a.group) if a.group else ("", None)
+    if arms:
+        md += "\nBy arm:\n\n" + arms_md
     bars = {r["criteria"]["min_progress"] for c in checks for r in c}  # the walk bar the checks were scored by
     if len(bars) > 1:
         raise CpgbenchError(f"the selections were checked with different walk bars ({sorted(bars)}): summarize "
                             f"them apart")
-    fail_md, fail = failures(checks, sels, names, a.after, bars.pop() if bars else 500.0)
+    fail_md, fail = failures(checks, sels, names, a.after, bars.pop() if bars else 500.0,
+                              a.group)
     md += "\nWhy stage-1 cells miss the walk bar:\n\n" + fail_md
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     atomic_write_text(a.out + ".md", md)
-    atomic_write_json(a.out + ".json", {"command": argv_line(), "runs": dict(zip(names, sels)),
-                                        "passes_heldout": sum(s["passes_heldout"] for s in sels),
-                                        "of": len(sels), "failure_modes": fail})
+    totals = {"arms": arms} if arms else {"passes_heldout": sum(s["passes_heldout"] for s in sels), "of": len(sels)}
+    atomic_write_json(a.out + ".json", {"command": argv_line(), "runs": dict(zip(names, sels)), **totals,
+                                        "failure_modes": fail})
     print(md)
 
 

@@ -119,6 +119,14 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
         r["per_omega"][w]["min_progress"] >= bar and r["per_omega"][w]["falls"] == 0 for r in stage1 for w in walk)
     assert all(sum(fm[k]["fails"]["modes"].values()) == fm[k]["fails"]["cells"] for k in fm)
     assert "Why stage-1 cells miss the walk bar" in (tmp_path / "sum" / "summary.md").read_text()
+    # by arm: the same run under two arm names (as two windows of one run): each arm 1 run, pooled failure lines
+    script("summarize_selections.py", "--arm", "a", tmp_path, "--arm", "b", tmp_path,
+           "--out", tmp_path / "sum" / "arms")
+    arms = json.loads((tmp_path / "sum" / "arms.json").read_text())
+    assert set(arms["arms"]) == {"a", "b"} and all(v["of"] == 1 for v in arms["arms"].values())
+    assert arms["arms"]["a"]["passes_heldout"] == arms["arms"]["b"]["passes_heldout"] == int(sel["passes_heldout"])
+    assert {"arm a", "arm b"} <= set(arms["failure_modes"]) and len(arms["runs"]) == 2  # names made unique
+    assert arms["failure_modes"]["arm a"] == arms["failure_modes"]["arm b"] == fm
 
 
 @pytest.mark.parametrize("args, message", [
@@ -154,6 +162,7 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
      "overlaps the selection reset seeds 0-3"),
     (["select_checkpoint.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
     (["summarize_selections.py", "--selection", "/nope", "--out", "/tmp/x"], "no selection.json in /nope"),
+    (["summarize_selections.py", "--arm", "gain", "--out", "/tmp/x"], "--arm 'gain' names no folder"),
     (["spectrum.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
     (["spectrum.py", "--checkpoint", "/a.pt", "--steps", "50", "--out", "/tmp/x"], "--steps >= --skip + 8"),
     (["spectrum.py", "--checkpoint", "/a.pt", "--omegas", "0", "--out", "/tmp/x"], "omega must be a positive"),

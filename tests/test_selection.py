@@ -6,7 +6,15 @@ import pytest
 
 from cpgbench.errors import CpgbenchError
 from learned.analysis import row_from_json
-from learned.selection import choose, failure_modes, kept_candidates, merge_stages, summary_row, worst_progress
+from learned.selection import (
+    choose,
+    clopper_pearson,
+    failure_modes,
+    kept_candidates,
+    merge_stages,
+    summary_row,
+    worst_progress,
+)
 
 W = (10.0, 15.0, 20.0, 25.0)
 ZOO = os.path.join(os.path.dirname(__file__), "..", "zoo", "ablation")
@@ -73,6 +81,21 @@ def test_failure_modes_counts_each_failing_cell_once_in_its_first_mode():
     assert only["walks"] == {"cells": 0, "median_path_m": None, "median_abs_turn_rad": None}
     assert only["fails"]["modes"] == {"fell": 1, "veered": 1, "short": 0, "other": 0}
     assert failure_modes([r], W, min_progress=950)["fails"]["cells"] == 4
+
+
+def test_clopper_pearson_has_the_closed_forms_at_the_ends_and_the_tail_probabilities_between():
+    import math
+
+    assert clopper_pearson(0, 3) == (0.0, pytest.approx(1 - 0.025 ** (1 / 3)))  # (alpha/2)^(1/n) closed forms
+    assert clopper_pearson(3, 3) == (pytest.approx(0.025 ** (1 / 3)), 1.0)
+    lo, hi = clopper_pearson(7, 11)
+    binom = lambda p, i: math.comb(11, i) * p**i * (1 - p) ** (11 - i)  # noqa: E731
+    assert sum(binom(lo, i) for i in range(7, 12)) == pytest.approx(0.025)  # P(X >= 7 | lower) = alpha/2
+    assert sum(binom(hi, i) for i in range(0, 8)) == pytest.approx(0.025)  # P(X <= 7 | upper) = alpha/2
+    assert (round(lo, 2), round(hi, 2)) == (0.31, 0.89)  # README: 7 of 11, 95 % interval 31-89 %
+    assert clopper_pearson(1, 3, confidence=0.5)[1] < clopper_pearson(1, 3)[1]
+    with pytest.raises(ValueError, match="0 <= k <= n"):
+        clopper_pearson(4, 3)
 
 
 def test_the_gain_form_runs_at_3_5e6_fail_between_the_trained_omegas_by_veering():
@@ -233,3 +256,21 @@ def test_the_gain_form_runs_continued_to_3_5e6_steps_are_the_clock_gain_runs():
     for p, stored in _continued_configs("selection-gain-3.5m*", min_runs=6):
         assert stored == table_defaults(stored.env_id, stored.variant, "clock-gain", seed=stored.seed,
                                         workers=stored.workers), p
+
+
+def test_the_stored_scoreboard_counts_the_stored_selections():
+    """zoo/ablation/scoreboard.json (README "The default procedure", issue 6's scoreboard): each arm's held-out
+    count and interval are those of the selection.json files it names, as they are stored now."""
+    import json
+
+    board = json.load(open(os.path.join(ZOO, "scoreboard.json")))
+    assert "passes_heldout" not in board  # runs of several arms: counted per arm only
+    assert len(board["arms"]) >= 8
+    for arm, a in board["arms"].items():
+        stored = [json.load(open(os.path.join(ZOO, r, "selection.json")))["passes_heldout"] for r in a["runs"]]
+        assert (a["passes_heldout"], a["of"]) == (sum(stored), len(stored)), arm
+        assert a["ci95"] == pytest.approx(list(clopper_pearson(sum(stored), len(stored)))), arm
+    gain = board["arms"]["clock-gain, 2e6"]
+    assert (gain["passes_heldout"], gain["of"]) == (1, 3) and gain["runs"][1].endswith("ant-cvae-gain-s13")
+    default = board["arms"]["default, 2e6 (seeds 3-13, sessions 17-18)"]
+    assert (default["passes_heldout"], default["of"]) == (7, 11)  # README: 7 of 11 seeds
