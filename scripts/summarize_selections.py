@@ -67,27 +67,30 @@ def arms_table(sels: list[dict], names: list[str], groups: list[str]) -> tuple[s
     return "\n".join(lines) + "\n", out
 
 
-def _groups(rows: list[dict], sel: dict, after: int) -> dict[str, list[dict]]:
+def _groups(rows: list[dict], sel: dict, after: int, omegas=None) -> dict[str, list[dict]]:
     """A run's stage-1 rows (reset seeds from 0) past ``after`` steps, cut to its trained walk omegas and to the
-    walk omegas between them: {"trained": rows, "between": rows}, each row's per_omega only those omegas.  The
-    trained omegas are the candidates' configs' (or, in selections from before configs were stored, the omegas
-    the check measured the encoded rotation at: the trained ones)."""
+    walk omegas between them (``omegas`` in place of the check's walk omegas, when given): {"trained": rows,
+    "between": rows}, each row's per_omega only those omegas.  The trained omegas are the candidates' configs'
+    (or, in selections from before configs were stored, the omegas the check measured the encoded rotation at:
+    the trained ones)."""
     rows = [r for r in rows if r["first_seed"] == 0 and r["timesteps"] > after]
     trained = ({float(w) for c in sel["configs"].values() for w in c["omegas"]} if "configs" in sel
                else {float(w) for r in rows for w in r["rotation"]})  # older selections: the check's trained omegas
     return {k: [{"per_omega": {w: v for w, v in r["per_omega"].items()
-                               if w in r["criteria"]["walk_omegas"] and (w in trained) == (k == "trained")}}
+                               if w in (omegas or r["criteria"]["walk_omegas"])
+                               and (w in trained) == (k == "trained")}}
                 for r in rows] for k in ("trained", "between")}
 
 
 def failures(checks: list[list[dict]], sels: list[dict], names: list[str], after: int,
-             min_progress: float, arms: list[str] | None = None) -> tuple[str, dict]:
+             min_progress: float, arms: list[str] | None = None, omegas=None) -> tuple[str, dict]:
     """The failure-mode table (learned.selection.failure_modes) of each run's stage-1 cells past ``after`` steps,
     at its trained walk omegas and between them, with a line over all runs when there are several (over each
-    arm's runs instead, with ``arms``: one arm name per run); and the same as a dict."""
+    arm's runs instead, with ``arms``: one arm name per run), at ``omegas`` if given (else the checks' walk
+    omegas); and the same as a dict."""
     from learned.selection import FAILURE_MODES, SHORT_PATH, VEER_TURN, failure_modes
 
-    per_run = {n: _groups(rows, s, after) for n, rows, s in zip(names, checks, sels)}
+    per_run = {n: _groups(rows, s, after, omegas) for n, rows, s in zip(names, checks, sels)}
     pools = ({f"arm {arm}": [n for n, g in zip(names, arms) if g == arm] for arm in dict.fromkeys(arms)} if arms
              else {f"all {len(names)} runs": list(names)} if len(names) > 1 else {})
     for pool, members in pools.items():
@@ -129,6 +132,9 @@ def main() -> None:
     ap.add_argument("--after", type=int, default=0, metavar="STEPS",
                     help="failure modes: only the candidates trained past STEPS steps (e.g. a continued run's "
                          "new ones; default 0, all)")
+    ap.add_argument("--omegas", nargs="+", type=float, metavar="W",
+                    help="failure modes: judge the walk bar at these checked omegas (e.g. the untrained 12.5 17.5 "
+                         "22.5; default: the checks' walk omegas)")
     ap.add_argument("--out", required=True, help="path prefix: writes OUT.md and OUT.json")
     a = ap.parse_args()
     a.group = None
@@ -149,6 +155,9 @@ def main() -> None:
             with open(p) as f:
                 into.append(json.load(f))
     checks = [[row_from_json(r) for r in c["runs"]] for c in checks]
+    missing = sorted({w for c in checks for r in c for w in a.omegas or () if w not in r["per_omega"]})
+    if missing:
+        raise CpgbenchError(f"--omegas {', '.join(f'{w:g}' for w in missing)}: not among the checked omegas")
     names = [os.path.basename(os.path.normpath(d)) for d in a.selection]
     if len(set(names)) < len(names):  # the same run selected twice (e.g. two windows): name it by its parent too
         names = ["/".join(os.path.normpath(d).split(os.sep)[-2:]) for d in a.selection]
@@ -166,7 +175,7 @@ def main() -> None:
         raise CpgbenchError(f"the selections were checked with different walk bars ({sorted(bars)}): summarize "
                             f"them apart")
     fail_md, fail = failures(checks, sels, names, a.after, bars.pop() if bars else 500.0,
-                              a.group)
+                              a.group, a.omegas)
     md += "\nWhy stage-1 cells miss the walk bar:\n\n" + fail_md
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     atomic_write_text(a.out + ".md", md)

@@ -127,6 +127,13 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     assert arms["arms"]["a"]["passes_heldout"] == arms["arms"]["b"]["passes_heldout"] == int(sel["passes_heldout"])
     assert {"arm a", "arm b"} <= set(arms["failure_modes"]) and len(arms["runs"]) == 2  # names made unique
     assert arms["failure_modes"]["arm a"] == arms["failure_modes"]["arm b"] == fm
+    # the failure table at chosen checked omegas; an omega the checks did not measure is a one-line error
+    script("summarize_selections.py", "--selection", tmp_path, "--omegas", 10, "--out", tmp_path / "sum" / "w10")
+    f10 = json.loads((tmp_path / "sum" / "w10.json").read_text())["failure_modes"][os.path.basename(tmp_path)]
+    assert f10["trained"]["omegas"] + f10["between"]["omegas"] == [10.0]
+    assert sum(f10[k][g]["cells"] for k in f10 for g in ("fails", "walks")) == len(stage1)
+    p = script("summarize_selections.py", "--selection", tmp_path, "--omegas", 13, "--out", tmp_path / "x", ok=False)
+    assert p.returncode == 2 and "--omegas 13: not among the checked omegas" in p.stderr and "Traceback" not in p.stderr
 
 
 @pytest.mark.parametrize("args, message", [

@@ -220,6 +220,19 @@ def test_the_gain_form_runs_with_steering_practice_are_the_clock_gain_preset_wit
             stored.env_id, stored.variant, "clock-gain", seed=stored.seed, workers=stored.workers), p
 
 
+def test_the_4_value_gain_form_runs_are_the_clock_gain_preset_over_four_omegas():
+    """zoo/ablation/selection-4value: `train_learned.py --recipe clock-gain --omegas 10 15 20 25 --workers 0 --seed
+    S` (session 24): every candidate's config is the clock-gain preset's but for p(omega) over four values."""
+    import dataclasses
+
+    from learned.config import table_defaults
+
+    for p, stored in _window_configs("selection-4value", min_runs=2):
+        assert tuple(stored.omegas) == (10.0, 15.0, 20.0, 25.0), p
+        assert dataclasses.replace(stored, omegas=(10.0, 25.0)) == table_defaults(
+            stored.env_id, stored.variant, "clock-gain", seed=stored.seed, workers=stored.workers), p
+
+
 def _continued_configs(pattern: str, min_runs: int):
     """(path, config) of every candidate of the stored selections zoo/ablation/PATTERN/* of runs resumed from 2e6 to
     3.5e6 steps with `--timesteps 3500000 --resume`, checked to carry the budget of its segment (2e6 up to the
