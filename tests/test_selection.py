@@ -227,7 +227,7 @@ def test_the_4_value_gain_form_runs_are_the_clock_gain_preset_over_four_omegas()
 
     from learned.config import table_defaults
 
-    for p, stored in _window_configs("selection-4value", min_runs=2):
+    for p, stored in _window_configs("selection-4value", min_runs=4):
         assert tuple(stored.omegas) == (10.0, 15.0, 20.0, 25.0), p
         assert dataclasses.replace(stored, omegas=(10.0, 25.0)) == table_defaults(
             stored.env_id, stored.variant, "clock-gain", seed=stored.seed, workers=stored.workers), p
@@ -287,3 +287,20 @@ def test_the_stored_scoreboard_counts_the_stored_selections():
     assert (gain["passes_heldout"], gain["of"]) == (1, 3) and gain["runs"][1].endswith("ant-cvae-gain-s13")
     default = board["arms"]["default, 2e6 (seeds 3-13, sessions 17-18)"]
     assert (default["passes_heldout"], default["of"]) == (7, 11)  # README: 7 of 11 seeds
+    four = board["arms"]["clock-gain, 4-value p(omega), 2e6"]  # session 24: the bound
+    assert (four["passes_heldout"], four["of"]) == (4, 4) and round(four["ci95"][0], 2) == 0.40
+
+
+def test_with_four_trained_omegas_the_gain_form_walks_at_the_untrained_ones():
+    """zoo/ablation/README.md, session 24: at the untrained omegas 12.5 / 17.5 / 22.5, the stage-1 cells of seeds 9,
+    10 and 13 walk in 51 of 54 with a 4-value p(omega), against 29 of 54 with 2 values (18 of the 25 failing veer)."""
+    import json
+
+    def cells(run):
+        files = [os.path.join(ZOO, run.format(s), "check.json") for s in (9, 10, 13)]
+        rows = [row_from_json(r) for f in files for r in json.load(open(f))["runs"] if r["first_seed"] == 0]
+        return failure_modes(rows, (12.5, 17.5, 22.5))
+
+    two, four = cells("selection-gain/ant-cvae-gain-s{}"), cells("selection-4value/ant-cvae4-gain-s{}")
+    assert (two["walks"]["cells"], two["fails"]["cells"], two["fails"]["modes"]["veered"]) == (29, 25, 18)
+    assert (four["walks"]["cells"], four["fails"]["cells"]) == (51, 3)
