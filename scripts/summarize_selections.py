@@ -179,9 +179,10 @@ def main() -> None:
     md += "\nWhy stage-1 cells miss the walk bar:\n\n" + fail_md
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     atomic_write_text(a.out + ".md", md)
-    totals = {"arms": arms} if arms else {"passes_heldout": sum(s["passes_heldout"] for s in sels), "of": len(sels)}
-    atomic_write_json(a.out + ".json", {"command": argv_line(), "runs": dict(zip(names, sels)), **totals,
-                                        "failure_modes": fail})
+    # by arm, each run is named by its folder (its selection.json is there), not copied: a scoreboard spans many
+    runs = {"runs": dict(zip(names, a.selection)), "arms": arms} if arms else {
+        "runs": dict(zip(names, sels)), "passes_heldout": sum(s["passes_heldout"] for s in sels), "of": len(sels)}
+    atomic_write_json(a.out + ".json", {"command": argv_line(), **runs, "failure_modes": fail})
     print(md)
 
 

@@ -126,6 +126,7 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     assert set(arms["arms"]) == {"a", "b"} and all(v["of"] == 1 for v in arms["arms"].values())
     assert arms["arms"]["a"]["passes_heldout"] == arms["arms"]["b"]["passes_heldout"] == int(sel["passes_heldout"])
     assert {"arm a", "arm b"} <= set(arms["failure_modes"]) and len(arms["runs"]) == 2  # names made unique
+    assert set(arms["runs"].values()) == {str(tmp_path)}  # by arm, each run's folder, not a copy of its selection
     assert arms["failure_modes"]["arm a"] == arms["failure_modes"]["arm b"] == fm
     # the failure table at chosen checked omegas; an omega the checks did not measure is a one-line error
     script("summarize_selections.py", "--selection", tmp_path, "--omegas", 10, "--out", tmp_path / "sum" / "w10")
