@@ -46,24 +46,24 @@ def table(sels: list[dict], names: list[str], totals: bool = True) -> str:
             f"checkpoint; the last checkpoint alone passes on the selection reset seeds in {last} of {len(sels)}.\n")
 
 
-def arms_table(sels: list[dict], names: list[str], groups: list[str]) -> tuple[str, dict]:
-    """Per arm (in first-seen order): how many of its runs pass held-out, which, the pass rate's exact 95 %
-    interval and the chance that 3 runs all pass at the measured rate; as markdown and as a dict."""
+def arms_table(sel_by_name: dict[str, dict], members: dict[str, list[str]]) -> tuple[str, dict]:
+    """Per arm (``members``: arm -> its runs' names, in order): how many of its runs pass held-out, which, the pass
+    rate's exact 95 % interval and the chance that 3 runs all pass at the measured rate; as markdown and as a
+    dict."""
     from learned.selection import clopper_pearson
 
     head = ["arm", "runs", "pass held-out", "passing runs", "pass rate (95 % interval)", "3 of 3 at that rate"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     out = {}
-    for arm in dict.fromkeys(groups):
-        runs = [(n, s) for n, s, g in zip(names, sels, groups) if g == arm]
-        k, n = sum(s["passes_heldout"] for _, s in runs), len(runs)
+    for arm, runs in members.items():
+        passing = [r for r in runs if sel_by_name[r]["passes_heldout"]]
+        k, n = len(passing), len(runs)
         lo, hi = clopper_pearson(k, n)
-        out[arm] = {"runs": [r for r, _ in runs], "passes_heldout": k, "of": n, "ci95": [lo, hi],
-                    "all_3_pass": (k / n) ** 3}
+        out[arm] = o = {"runs": runs, "passes_heldout": k, "of": n, "ci95": [lo, hi], "all_3_pass": (k / n) ** 3}
         lines.append("| " + " | ".join([
-            arm, ", ".join(os.path.basename(r) for r, _ in runs), f"{k} of {n}",
-            ", ".join(os.path.basename(r) for r, s in runs if s["passes_heldout"]) or "none",
-            f"{k / n:.0%} ({lo:.0%}-{hi:.0%})", f"{(k / n) ** 3:.2f}"]) + " |")
+            arm, ", ".join(map(os.path.basename, runs)), f"{k} of {n}",
+            ", ".join(map(os.path.basename, passing)) or "none",
+            f"{k / n:.0%} ({lo:.0%}-{hi:.0%})", f"{o['all_3_pass']:.2f}"]) + " |")
     return "\n".join(lines) + "\n", out
 
 
@@ -83,15 +83,15 @@ def _groups(rows: list[dict], sel: dict, after: int, omegas=None) -> dict[str, l
 
 
 def failures(checks: list[list[dict]], sels: list[dict], names: list[str], after: int,
-             min_progress: float, arms: list[str] | None = None, omegas=None) -> tuple[str, dict]:
+             min_progress: float, members: dict[str, list[str]] | None = None, omegas=None) -> tuple[str, dict]:
     """The failure-mode table (learned.selection.failure_modes) of each run's stage-1 cells past ``after`` steps,
     at its trained walk omegas and between them, with a line over all runs when there are several (over each
-    arm's runs instead, with ``arms``: one arm name per run), at ``omegas`` if given (else the checks' walk
+    arm's runs instead, with ``members``: arm -> its runs' names), at ``omegas`` if given (else the checks' walk
     omegas); and the same as a dict."""
     from learned.selection import FAILURE_MODES, SHORT_PATH, VEER_TURN, failure_modes
 
     per_run = {n: _groups(rows, s, after, omegas) for n, rows, s in zip(names, checks, sels)}
-    pools = ({f"arm {arm}": [n for n, g in zip(names, arms) if g == arm] for arm in dict.fromkeys(arms)} if arms
+    pools = ({f"arm {arm}": runs for arm, runs in members.items()} if members
              else {f"all {len(names)} runs": list(names)} if len(names) > 1 else {})
     for pool, members in pools.items():
         per_run[pool] = {k: [r for m in members for r in per_run[m][k]] for k in ("trained", "between")}
@@ -137,17 +137,14 @@ def main() -> None:
                          "22.5; default: the checks' walk omegas)")
     ap.add_argument("--out", required=True, help="path prefix: writes OUT.md and OUT.json")
     a = ap.parse_args()
-    a.group = None
-    if a.arm:
-        bad = [arm[0] for arm in a.arm if len(arm) < 2]
-        if bad:
-            raise CpgbenchError(f"--arm {bad[0]!r} names no folder: give --arm NAME DIR [DIR ...]")
-        a.selection = [d for arm in a.arm for d in arm[1:]]
-        a.group = [arm[0] for arm in a.arm for _ in arm[1:]]
+    bad = [arm[0] for arm in a.arm or () if len(arm) < 2]
+    if bad:
+        raise CpgbenchError(f"--arm {bad[0]!r} names no folder: give --arm NAME DIR [DIR ...]")
+    dirs = a.selection or [d for arm in a.arm for d in arm[1:]]
     from learned.analysis import row_from_json
 
     sels, checks = [], []
-    for d in a.selection:
+    for d in dirs:
         for fname, into in (("selection.json", sels), ("check.json", checks)):
             p = os.path.join(d, fname)
             if not os.path.exists(p):
@@ -158,16 +155,19 @@ def main() -> None:
     missing = sorted({w for c in checks for r in c for w in a.omegas or () if w not in r["per_omega"]})
     if missing:
         raise CpgbenchError(f"--omegas {', '.join(f'{w:g}' for w in missing)}: not among the checked omegas")
-    names = [os.path.basename(os.path.normpath(d)) for d in a.selection]
+    names = [os.path.basename(os.path.normpath(d)) for d in dirs]
     if len(set(names)) < len(names):  # the same run selected twice (e.g. two windows): name it by its parent too
-        names = ["/".join(os.path.normpath(d).split(os.sep)[-2:]) for d in a.selection]
+        names = ["/".join(os.path.normpath(d).split(os.sep)[-2:]) for d in dirs]
     if len(set(names)) < len(names):  # the same folder twice: number them
         names = [f"{n} [{i + 1}]" for i, n in enumerate(names)]
+    members, it = ({} if a.arm else None), iter(names)  # arm -> its runs' names, in order (a repeated arm adds)
+    for arm in a.arm or ():
+        members.setdefault(arm[0], []).extend(next(it) for _ in arm[1:])
     seeds = sorted({(tuple(s["selection_reset_seeds"]), tuple(s["heldout_reset_seeds"])) for s in sels})
     md = (f"Generated by `python {argv_line()}`\n\nRule: {sels[0]['rule']}.\n\n"
           + "".join(f"Selection reset seeds {', '.join(map(str, sel_s))}; held-out {', '.join(map(str, ho_s))}.\n\n"
-                    for sel_s, ho_s in seeds) + table(sels, names, totals=not a.group))
-    arms_md, arms = arms_table(sels, names, a.group) if a.group else ("", None)
+                    for sel_s, ho_s in seeds) + table(sels, names, totals=not members))
+    arms_md, arms = arms_table(dict(zip(names, sels)), members) if members else ("", None)
     if arms:
         md += "\nBy arm:\n\n" + arms_md
     bars = {r["criteria"]["min_progress"] for c in checks for r in c}  # the walk bar the checks were scored by
@@ -175,12 +175,12 @@ def main() -> None:
         raise CpgbenchError(f"the selections were checked with different walk bars ({sorted(bars)}): summarize "
                             f"them apart")
     fail_md, fail = failures(checks, sels, names, a.after, bars.pop() if bars else 500.0,
-                              a.group, a.omegas)
+                              members, a.omegas)
     md += "\nWhy stage-1 cells miss the walk bar:\n\n" + fail_md
     os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
     atomic_write_text(a.out + ".md", md)
     # by arm, each run is named by its folder (its selection.json is there), not copied: a scoreboard spans many
-    runs = {"runs": dict(zip(names, a.selection)), "arms": arms} if arms else {
+    runs = {"runs": dict(zip(names, dirs)), "arms": arms} if arms else {
         "runs": dict(zip(names, sels)), "passes_heldout": sum(s["passes_heldout"] for s in sels), "of": len(sels)}
     atomic_write_json(a.out + ".json", {"command": argv_line(), **runs, "failure_modes": fail})
     print(md)
