@@ -22,7 +22,13 @@ Mapping.  With u_i = x_i / r0 and v_i = the state rotated by the ankle phase shi
 
 front and hind legs have their own offsets and amplitudes; ``hip_sign = (-1, -1, +1, +1)`` and
 ``ankle_sign = (+1, -1, -1, +1)`` mirror the legs so that one set of numbers means the same motion on every
-leg.  Targets are clipped to the joint limits by the env.
+leg.
+
+Actions.  The targets are joint angles in rad, the units of the env's position-mode action space, which is
+the joints' limits (Box(lower, upper), :func:`cpgbench.envs.joint_limits`: hips [-0.70, 0.70], ankles
+[0.52, 1.75] or [-1.75, -0.52]).  :data:`PARAM_BOUNDS` let the targets go past the limits (the shipped
+``zoo/cpg-thesis`` asks for up to 0.16 rad more at the hips; ``zoo/cpg-angular`` stays inside); the env clips
+every target to the limits itself, so a ``gymnasium.wrappers.ClipAction`` in front of it changes nothing.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ import numpy as np
 
 from cpgbench.errors import CpgbenchError, check_omega
 from cpgbench.oscillator import FORMS, R0, euler_cycle, vector_field
+from cpgbench.robots import CONTROL_DT
 
 ENV_ID = "AntBulletEnv-v0"
 HIP_SIGN = np.array([-1.0, -1.0, 1.0, 1.0])
@@ -41,7 +48,7 @@ ANKLE_SIGN = np.array([1.0, -1.0, -1.0, 1.0])
 FRONT = np.array([True, False, False, True])  # legs 1 (LF) and 4 (RF)
 DIAGONAL = np.array([0, 1, 0, 1])  # legs 1, 3 on one diagonal; 2, 4 on the other
 TROT_K = np.where(DIAGONAL[:, None] == DIAGONAL[None, :], 1.0, -1.0) - np.eye(4) * 1.0  # diag unused
-DT = 0.0165
+DT = CONTROL_DT  # s, the control step
 
 # name: (low, high): every optimized parameter is bounded; CMA-ES searches them scaled to [0, 1]
 PARAM_BOUNDS: dict[str, tuple[float, float]] = {

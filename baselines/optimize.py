@@ -6,6 +6,9 @@ per episode, accumulation stopping at a fall.  pycma minimises, so it is given t
 searched scaled to [0, 1] with pycma's bounds.  Every (candidate, omega, seed) episode is one task on the
 executor, so a population is spread evenly over the workers; ``workers=0`` is serial and deterministic.
 
+A run folder is never overwritten: a fresh run needs an ``out`` that is absent or empty, checked (with every
+other input) before anything is written; ``config.json`` records the executor and workers that really ran.
+
 Resume.  The optimizer state is the list of every generation's candidates and fitnesses
 (``es_state.npz``, written atomically after each generation).  ``--resume`` rebuilds pycma from the same seed
 and replays ask/tell with the stored fitnesses — no simulation, bit-for-bit the same state, and a check that
@@ -56,6 +59,11 @@ class OptimizeConfig:
         check_omegas(self.omegas)
         if len(self.reset_seeds) < 1:
             raise CpgbenchError("give at least one reset seed")
+        if any(int(s) != s or s < 0 for s in self.reset_seeds):
+            raise CpgbenchError(f"reset seeds must be integers >= 0, got {list(self.reset_seeds)}")
+        if int(self.seed) != self.seed or self.seed < 1:  # pycma takes seed 0 (or None) as "seed from the clock"
+            raise CpgbenchError(f"the CMA-ES seed must be an integer >= 1 (0 would seed from the clock and "
+                                f"break exact resume), got {self.seed}")
         for name in ("steps", "popsize", "generations"):
             if getattr(self, name) < 1:
                 raise CpgbenchError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -73,6 +81,60 @@ class OptimizeConfig:
         return OptimizeConfig(**d)
 
 
+# what a run folder holds (README.md is the one-paragraph summary)
+RUN_FILES = ("cpg.json", "history.csv", "convergence.png", "es_state.npz", "config.json", "README.md")
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+    return out
+
+
+def check_out(cfg: OptimizeConfig, out: str, resume: bool) -> None:
+    """Raise unless ``out`` can take this run: absent or empty for a fresh one; for ``resume``, a folder whose
+    config.json is this config (``generations`` aside).  Reads only."""
+    cfg_path = os.path.join(out, "config.json")
+    if not resume:
+        if os.path.isdir(out) and os.listdir(out):
+            if any(os.path.exists(os.path.join(out, f)) for f in RUN_FILES):
+                raise CpgbenchError(f"{out} holds a run already: continue it with --resume, or choose another --out")
+            raise CpgbenchError(f"{out} is not empty (and holds no run): choose another --out")
+        if os.path.exists(out) and not os.path.isdir(out):
+            raise CpgbenchError(f"{out} is a file, not a folder: choose another --out")
+        return
+    if not os.path.exists(cfg_path):
+        raise CpgbenchError(f"--resume: no optimizer state in {out} (no config.json): start it without --resume")
+    try:
+        with open(cfg_path) as f:
+            saved = OptimizeConfig.from_dict(json.load(f)["optimize"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise CpgbenchError(f"--resume: {cfg_path} is not a CMA-ES run's config ({exc})") from None
+    there, here = _flat(asdict(saved)), _flat(asdict(cfg))
+    diff = [f"{k} {there.get(k)} there, {here.get(k)} here" for k in sorted(set(there) | set(here))
+            if k != "generations" and there.get(k) != here.get(k)]
+    if diff:
+        raise CpgbenchError(f"--resume: {out} was run with a different config ({'; '.join(diff)}); "
+                            f"resume with the same options")
+    if not os.path.exists(os.path.join(out, "es_state.npz")) and os.path.exists(os.path.join(out, "history.csv")):
+        raise CpgbenchError(f"--resume: {out} has history.csv but no es_state.npz; the state is lost")
+
+
+def _load_state(out: str) -> tuple[list, list, list, list[dict]]:
+    """The stored generations (none when the run stopped before its first one finished)."""
+    state_path = os.path.join(out, "es_state.npz")
+    if not os.path.exists(state_path):
+        return [], [], [], []
+    z = np.load(state_path)
+    X_all, F_all, P_all = list(z["X"]), list(z["F"]), list(z["P"])
+    with open(os.path.join(out, "history.csv")) as f:
+        rows = [{k: float(v) if k not in ("generation", "evaluations") else int(v) for k, v in r.items()}
+                for r in csv.DictReader(f)]
+    n = min(len(F_all), len(rows))  # a stop between the two writes: redo that generation
+    return X_all[:n], F_all[:n], P_all[:n], rows[:n]
+
+
 def _new_es(cfg: OptimizeConfig) -> cma.CMAEvolutionStrategy:
     x0 = np.clip(params_to_unit(INITIAL_PARAMS), 0.05, 0.95)
     opts = {"seed": cfg.seed, "popsize": cfg.popsize, "bounds": [0.0, 1.0], "verbose": -9, "maxiter": 10**9,
@@ -88,9 +150,11 @@ def candidate_tasks(cfg: OptimizeConfig, X: np.ndarray) -> list[EpisodeTask]:
     return tasks
 
 
-def evaluate_population(cfg: OptimizeConfig, X: np.ndarray, executor) -> tuple[np.ndarray, np.ndarray]:
-    """Fitness (mean progress return) of each candidate, and its (candidate, omega) mean progress."""
-    recs = executor.map(run_episode, candidate_tasks(cfg, X))
+def evaluate_population(cfg: OptimizeConfig, X: np.ndarray, executor,
+                        progress=None) -> tuple[np.ndarray, np.ndarray]:
+    """Fitness (mean progress return) of each candidate, and its (candidate, omega) mean progress;
+    ``progress(i, record)`` is called as each episode finishes."""
+    recs = executor.map(run_episode, candidate_tasks(cfg, X), progress=progress)
     prog = np.array([r["progress_return"] for r in recs]).reshape(len(X), len(cfg.omegas), len(cfg.reset_seeds))
     per_omega = prog.mean(axis=2)
     return per_omega.mean(axis=1), per_omega
@@ -128,42 +192,39 @@ def plot_convergence(rows: list[dict], path: str) -> None:
     os.replace(tmp, path)
 
 
-def optimize(cfg: OptimizeConfig, out: str, workers: int = 2, executor_kind: str = "local",
-             resume: bool = False, ray_address: str | None = None, progress: bool = True) -> dict:
-    """Run (or resume) CMA-ES; writes cpg.json, history.csv, convergence.png and es_state.npz to ``out``."""
-    code_commit = git_commit()  # the code that runs is the code at start: HEAD may move during a long run
-    state_path = os.path.join(out, "es_state.npz")
-    cfg_path = os.path.join(out, "config.json")
-    X_all, F_all, P_all, rows = [], [], [], []
-    wall0 = 0.0
-    if resume:
-        if not os.path.exists(state_path) or not os.path.exists(cfg_path):
-            raise CpgbenchError(f"--resume: no optimizer state in {out} (es_state.npz and config.json)")
-        with open(cfg_path) as f:
-            saved = OptimizeConfig.from_dict(json.load(f)["optimize"])
-        if asdict(saved) | {"generations": 0} != asdict(cfg) | {"generations": 0}:
-            raise CpgbenchError(f"--resume: {out} was run with a different config; resume with the same options")
-        z = np.load(state_path)
-        X_all, F_all, P_all = list(z["X"]), list(z["F"]), list(z["P"])
-        with open(os.path.join(out, "history.csv")) as f:
-            rows = [{k: float(v) if k not in ("generation", "evaluations") else int(v) for k, v in r.items()}
-                    for r in csv.DictReader(f)]
-        wall0 = rows[-1]["wall_s"] if rows else 0.0
-    os.makedirs(out, exist_ok=True)
-    atomic_write_json(cfg_path, {"optimize": asdict(cfg), "workers": workers, "executor": executor_kind})
+def _replay(cfg: OptimizeConfig, X_all: list, F_all: list, state_path: str) -> cma.CMAEvolutionStrategy:
     es = _new_es(cfg)
     for X, F in zip(X_all, F_all):  # replay: the same seed asks the same candidates
         Xa = np.array(es.ask())
         if not np.array_equal(Xa, X):
             raise CpgbenchError(f"--resume: replayed candidates differ from {state_path}; the state does not match")
         es.tell(list(Xa), list(-F))
-    t_start = time.time() - wall0
+    return es
+
+
+def optimize(cfg: OptimizeConfig, out: str, workers: int = 2, executor_kind: str = "local",
+             resume: bool = False, ray_address: str | None = None, progress: bool = True) -> dict:
+    """Run (or resume) CMA-ES; writes cpg.json, history.csv, convergence.png, es_state.npz, config.json and
+    README.md to ``out``.  Every check (the folder, the stored state, the executor) runs before a write."""
+    code_commit = git_commit()  # the code that runs is the code at start: HEAD may move during a long run
+    check_out(cfg, out, resume)
+    state_path = os.path.join(out, "es_state.npz")
+    X_all, F_all, P_all, rows = _load_state(out) if resume else ([], [], [], [])
+    es = _replay(cfg, X_all, F_all, state_path)
     ex = make_executor(executor_kind, workers, ray_address)
-    bar = tqdm(total=cfg.generations, initial=len(F_all), desc="CMA-ES", disable=not progress, unit="gen")
+    per_gen = cfg.popsize * len(cfg.omegas) * len(cfg.reset_seeds)
+    bar = tqdm(total=cfg.generations * per_gen, initial=min(len(F_all), cfg.generations) * per_gen,
+               desc="CMA-ES", unit="ep", disable=not progress, smoothing=0.05, dynamic_ncols=True)
+    best = max((float(f.max()) for f in F_all), default=None)
     try:
+        os.makedirs(out, exist_ok=True)
+        atomic_write_json(os.path.join(out, "config.json"),
+                          {"optimize": asdict(cfg), "workers": ex.workers, "executor": ex.kind})
+        t_start = time.time() - (rows[-1]["wall_s"] if rows else 0.0)
         for gen in range(len(F_all), cfg.generations):
+            bar.set_postfix({"gen": f"{gen + 1}/{cfg.generations}"} | ({} if best is None else {"best": f"{best:.1f}"}))
             X = np.array(es.ask())
-            F, P = evaluate_population(cfg, X, ex)
+            F, P = evaluate_population(cfg, X, ex, progress=lambda _i, _rec: bar.update(1))
             es.tell(list(X), list(-F))
             X_all.append(X), F_all.append(F), P_all.append(P)
             best = max(float(f.max()) for f in F_all)
@@ -172,12 +233,11 @@ def optimize(cfg: OptimizeConfig, out: str, workers: int = 2, executor_kind: str
                          "wall_s": round(time.time() - t_start, 2)})
             atomic_savez(state_path, X=np.array(X_all), F=np.array(F_all), P=np.array(P_all))
             _write_history(os.path.join(out, "history.csv"), rows)
-            bar.set_postfix(best=f"{best:.1f}", mean=f"{F.mean():.1f}", sigma=f"{es.sigma:.3f}")
-            bar.update(1)
+            bar.set_postfix({"gen": f"{gen + 1}/{cfg.generations}", "best": f"{best:.1f}"})
     finally:
         bar.close()
         ex.close()
-    return write_result(cfg, out, X_all, F_all, P_all, rows, workers, executor_kind, code_commit)
+    return write_result(cfg, out, X_all, F_all, P_all, rows, ex.workers, ex.kind, code_commit)
 
 
 def write_result(cfg, out, X_all, F_all, P_all, rows, workers, executor_kind, code_commit: str | None = None) -> dict:

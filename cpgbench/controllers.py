@@ -15,7 +15,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from cpgbench.errors import CpgbenchError, check_omega
-from cpgbench.robots import ROBOTS
+from cpgbench.robots import CONTROL_DT, ROBOTS
 
 
 @runtime_checkable
@@ -82,7 +82,7 @@ class SinusoidController:
         self.phase = np.array(self.config.phase or d["phase"])
         self.env_id = self.config.env_id
         self.name = "sinusoid"
-        self.dt = 0.0165
+        self.dt = CONTROL_DT
         self.omega = 10.0
         self.t = 0
 

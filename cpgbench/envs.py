@@ -16,16 +16,34 @@ Every step's ``info`` carries, by name:
   for ``TORQUE_CONTROL``, so it is the commanded ``torque_scale * max_torque * clip(a, -1, 1)``;
 - ``joint_vel`` (rad/s) and ``joint_pos`` (rad); ``x`` and ``vx``: the torso's x position and world x velocity.
 
-``target_angle`` (a training randomization, issue 6): the stock walk target lies 1 km straight ahead (+x), so a
-policy never has to steer; with ``target_angle > 0`` each reset moves it to a direction drawn from
+``target_angle`` (a training randomization): the stock walk target lies 1 km straight ahead (+x), so a policy
+never has to steer; with ``target_angle > 0`` each reset moves it to a direction drawn from
 U(-target_angle, target_angle) rad, and the observation's angle to the target and the progress term follow it.
 
-Control modes: ``control="torque"`` (the stock action: torque = torque_scale * max_torque * clip(a, -1, 1)) and
-``control="position"`` (the action is the joint target angles in rad, clipped to the joint limits, tracked by
-PyBullet's ``POSITION_CONTROL`` with ``positionGains=position_gain``, ``velocityGains=velocity_gain`` and the
-force limit ``torque_scale * max_torque``; PyBullet applies it at each of the 4 physics sub-steps).  In position
-mode the stock electricity term is computed from the *applied* torque normalized by the maximum torque, the
-quantity that plays the role of the stock's action there.
+Control modes and their action spaces:
+
+- ``control="torque"`` (the stock action): ``action_space`` is the stock Box(-1, 1); the torque applied is
+  ``torque_scale * max_torque * clip(a, -1, 1)``.
+- ``control="position"``: the action is the joint target angles in rad, and ``action_space`` says so: it is
+  Box(joint_lower, joint_upper), the joints' limits as PyBullet reads them from the robot's MJCF model (Ant
+  hips [-0.70, 0.70], ankles [0.52, 1.75] or [-1.75, -0.52]; HalfCheetah's ``ffoot`` [-3.1, -0.3], ...), so
+  that ``gymnasium.wrappers.ClipAction`` and ``action_space.sample()`` act on the same numbers the env does.
+  The env itself clips every target to those limits (a controller may ask for more; the stock CPG's targets
+  do), so clipping with ``ClipAction`` first changes nothing.  The targets are tracked by PyBullet's
+  ``POSITION_CONTROL`` with ``positionGains=position_gain``, ``velocityGains=velocity_gain`` and the force
+  limit ``torque_scale * max_torque``; PyBullet applies it at each of the 4 physics sub-steps.  In position
+  mode the stock electricity term is computed from the *applied* torque normalized by the maximum torque, the
+  quantity that plays the role of the stock's action there.
+
+``observation_space`` is Box(-5, 5): the stock state is clipped to that range (by the stock step and by the
+fast step alike).
+
+Rendering: ``render_mode="rgb_array"`` makes :meth:`LocomotionEnv.render` return an HxWx3 ``uint8`` frame
+drawn by PyBullet's CPU renderer (``ER_TINY_RENDERER``, which works in the headless ``DIRECT`` connection the
+env runs in), from a camera that follows the torso (its position is read at every frame).  Rendering reads the
+simulation and never changes it: a rendered episode is the same episode.  ``import cpgbench`` registers the
+envs with gymnasium as ``cpgbench/AntBulletEnv-v0`` and ``cpgbench/HalfCheetahBulletEnv-v0`` (1000 steps), with
+:class:`LocomotionEnv`'s arguments as ``gymnasium.make`` keyword arguments.
 """
 
 from __future__ import annotations
@@ -40,18 +58,21 @@ import sys
 import gymnasium
 import numpy as np
 import pybullet
+import pybullet_data
 
 from cpgbench.errors import CpgbenchError
-from cpgbench.robots import ROBOTS, RobotSpec
+from cpgbench.robots import CONTROL_DT, ROBOTS, RobotSpec
 
 SUPPORTED_ENVS = tuple(ROBOTS)
 CONTROL_MODES = ("torque", "position")
 MAX_EPISODE_STEPS = 1000
+RENDER_MODES = ("rgb_array",)
 REWARD_TERMS = ("alive", "progress", "electricity", "joints_at_limit")
 _ENTRY_POINTS = {
     "AntBulletEnv-v0": "pybullet_envs_gymnasium.gym_locomotion_envs:AntBulletEnv",
     "HalfCheetahBulletEnv-v0": "pybullet_envs_gymnasium.gym_locomotion_envs:HalfCheetahBulletEnv",
 }
+_MJCF = {"AntBulletEnv-v0": "ant.xml", "HalfCheetahBulletEnv-v0": "half_cheetah.xml"}  # the stock robots' models
 
 
 def robot_spec(env_id: str) -> RobotSpec:
@@ -59,6 +80,43 @@ def robot_spec(env_id: str) -> RobotSpec:
     if env_id not in ROBOTS:
         raise CpgbenchError(f"unknown env {env_id!r}; supported envs: {', '.join(SUPPORTED_ENVS)}")
     return ROBOTS[env_id]
+
+
+@functools.cache
+def joint_limits(env_id: str) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) joint limits in rad, in action order, as PyBullet reads them from the stock robot's MJCF
+    model (loaded once per process into a throwaway ``DIRECT`` client: the env's own simulation is built only
+    at its first reset, after its action space must be known).  Read-only arrays."""
+    spec = robot_spec(env_id)
+    with _quiet_stdout():
+        client = pybullet.connect(pybullet.DIRECT)
+    try:
+        bodies = pybullet.loadMJCF(os.path.join(pybullet_data.getDataPath(), "mjcf", _MJCF[env_id]),
+                                   physicsClientId=client)
+        found = {}
+        for b in bodies:
+            for j in range(pybullet.getNumJoints(b, physicsClientId=client)):
+                info = pybullet.getJointInfo(b, j, physicsClientId=client)
+                found[info[1].decode("utf8")] = (info[8], info[9])
+    finally:
+        pybullet.disconnect(client)
+    missing = [n for n in spec.joint_names if n not in found]
+    if missing:  # pragma: no cover - a changed robot model
+        raise CpgbenchError(f"{env_id}: joints {missing} are not in {_MJCF[env_id]}")
+    lower = np.array([found[n][0] for n in spec.joint_names])
+    upper = np.array([found[n][1] for n in spec.joint_names])
+    lower.flags.writeable = upper.flags.writeable = False
+    return lower, upper
+
+
+def action_space(env_id: str, control: str) -> gymnasium.spaces.Box:
+    """The action space of ``control`` mode: Box(-1, 1) (torque) or the joint limits in rad (position)."""
+    n = robot_spec(env_id).action_dim
+    if control == "position":
+        lower, upper = joint_limits(env_id)
+        # the limits are float32 numbers (PyBullet stores them so): the float32 Box holds them exactly
+        return gymnasium.spaces.Box(lower.astype(np.float32), upper.astype(np.float32), dtype=np.float32)
+    return gymnasium.spaces.Box(-1.0, 1.0, (n,), dtype=np.float32)
 
 
 @contextlib.contextmanager
@@ -99,7 +157,11 @@ def _stock_env(env_id: str):
 class LocomotionEnv(gymnasium.Env):
     """One PyBullet locomotion robot with a fast, instrumented step (see the module docstring)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 60}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": round(1 / CONTROL_DT)}
+    # the torso-following camera: image size (pixels), distance (m), yaw and pitch (deg); yaw 0 looks along +y,
+    # so the robot walks (+x) to the right of the frame
+    render_width, render_height = 320, 240
+    camera_distance, camera_yaw, camera_pitch = 2.5, 0.0, -20.0
 
     def __init__(
         self,
@@ -110,6 +172,7 @@ class LocomotionEnv(gymnasium.Env):
         torque_scale: float = 1.0,
         fast: bool = True,
         target_angle: float = 0.0,
+        render_mode: str | None = None,
     ):
         self.spec_robot = robot_spec(env_id)
         if control not in CONTROL_MODES:
@@ -123,6 +186,9 @@ class LocomotionEnv(gymnasium.Env):
             raise CpgbenchError(f"target_angle must lie in [0, pi] rad, got {target_angle!r}")
         if control == "position" and not fast:
             raise CpgbenchError("control='position' needs the fast step (fast=True)")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise CpgbenchError(f"unknown render_mode {render_mode!r}; supported: {', '.join(RENDER_MODES)} or None")
+        self.render_mode = render_mode
         self.env_id = env_id
         self.control = control
         self.position_gain = float(position_gain)
@@ -131,9 +197,9 @@ class LocomotionEnv(gymnasium.Env):
         self.fast = fast
         self.target_angle = float(target_angle)
         self.stock = _stock_env(env_id)
-        self.observation_space = self.stock.observation_space
-        self.action_space = self.stock.action_space
-        self.dt = 0.0165
+        self.observation_space = gymnasium.spaces.Box(-5.0, 5.0, self.stock.observation_space.shape, np.float32)
+        self.action_space = action_space(env_id, control)
+        self.dt = CONTROL_DT
         self._cached = False
 
     # ------------------------------------------------------------------ reset
@@ -164,7 +230,7 @@ class LocomotionEnv(gymnasium.Env):
             "yaw": float(r.robot_body.pose().rpy()[2]),
             "vx": 0.0,
         }
-        return obs, dict(self._info0)
+        return obs, {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self._info0.items()}
 
     def _place_target(self) -> None:
         """Move the walk target (1 km away) to a direction drawn from U(-target_angle, target_angle) rad, before
@@ -185,6 +251,10 @@ class LocomotionEnv(gymnasium.Env):
         self._jidx = [j.jointIndex for j in joints]
         self.joint_lower = np.array([j.lowerLimit for j in joints])
         self.joint_upper = np.array([j.upperLimit for j in joints])
+        lower, upper = joint_limits(self.env_id)
+        same = np.array_equal(self.joint_lower, lower) and np.array_equal(self.joint_upper, upper)
+        if not same:  # pragma: no cover - the action space was declared from the same model file
+            raise CpgbenchError(f"{self.env_id}: the simulated joint limits differ from the model's")
         self.max_torque = np.array([r.power * j.power_coef for j in joints])
         self._joint_range = self.joint_upper - self.joint_lower
         # the stock body position is the mean over every part, the floor included; on the hot path it is the
@@ -205,6 +275,8 @@ class LocomotionEnv(gymnasium.Env):
         if tb >= 0 and tb not in self._part_links:  # pragma: no cover - both robots list the torso as a part
             raise CpgbenchError(f"{self.env_id}: torso link {tb} is not among the parts")
         self._torso_link = self._part_links.index(tb) if tb >= 0 else -1
+        self._torso_id = tb  # PyBullet's link index of the torso, -1 = the base
+        self._client = st._p._client
         self._foot_of_link = {f.bodyPartIndex: i for i, f in enumerate(r.feet)}
         self._ground = set(st.ground_ids)
         self._zeros = [0.0] * len(self._jidx)
@@ -334,7 +406,29 @@ class LocomotionEnv(gymnasium.Env):
         return state, reward, done, trunc, info
 
     def render(self):
-        return self.stock.render()
+        """With ``render_mode="rgb_array"``: the current frame, (render_height, render_width, 3) ``uint8``, from a
+        camera looking at the torso's current position; ``None`` without a render mode."""
+        if self.render_mode is None:
+            return None
+        if not self._cached:
+            raise CpgbenchError("render() needs a reset() first: the simulation is built at the first reset")
+        c, body = self._client, self._body
+        if self._torso_id >= 0:
+            target = pybullet.getLinkState(body, self._torso_id, physicsClientId=c)[0]
+        else:
+            target = pybullet.getBasePositionAndOrientation(body, physicsClientId=c)[0]
+        w, h = int(self.render_width), int(self.render_height)
+        view = pybullet.computeViewMatrixFromYawPitchRoll(
+            cameraTargetPosition=target, distance=self.camera_distance, yaw=self.camera_yaw,
+            pitch=self.camera_pitch, roll=0.0, upAxisIndex=2, physicsClientId=c,
+        )
+        proj = pybullet.computeProjectionMatrixFOV(fov=60.0, aspect=w / h, nearVal=0.1, farVal=100.0,
+                                                   physicsClientId=c)
+        _, _, rgba, _, _ = pybullet.getCameraImage(
+            w, h, viewMatrix=view, projectionMatrix=proj, renderer=pybullet.ER_TINY_RENDERER,
+            flags=pybullet.ER_NO_SEGMENTATION_MASK, physicsClientId=c,
+        )
+        return np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3])
 
     def close(self):
         self.stock.close()
@@ -349,11 +443,14 @@ def make_env(
     fast: bool = True,
     max_episode_steps: int | None = MAX_EPISODE_STEPS,
     target_angle: float = 0.0,
+    render_mode: str | None = None,
 ) -> gymnasium.Env:
     """An instrumented env for ``env_id`` (one of :data:`SUPPORTED_ENVS`), with gymnasium's ``TimeLimit``;
     ``target_angle`` > 0 draws the walk target's direction from U(-target_angle, target_angle) rad at each reset
-    (a training randomization, issue 6; 0 = the stock target straight ahead along +x)."""
-    env = LocomotionEnv(env_id, control, position_gain, velocity_gain, torque_scale, fast, target_angle)
+    (a training randomization; 0 = the stock target straight ahead along +x); ``render_mode="rgb_array"`` makes
+    ``render()`` return frames from the torso-following camera."""
+    env = LocomotionEnv(env_id, control, position_gain, velocity_gain, torque_scale, fast, target_angle, render_mode)
     if max_episode_steps:
         env = gymnasium.wrappers.TimeLimit(env, max_episode_steps)
     return env
+

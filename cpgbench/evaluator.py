@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import csv
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,8 +39,11 @@ class EpisodeTask:
     keep_trace: bool = False
 
 
-def run_episode(task: EpisodeTask) -> dict:
-    """One episode of ``task.controller``; returns its record (and ``trace`` if ``keep_trace``)."""
+def run_episode(task: EpisodeTask, on_step: Callable[[object], None] | None = None) -> dict:
+    """One episode of ``task.controller``; returns its record (and ``trace`` if ``keep_trace``).
+
+    ``on_step``, if given, is called with the env after the reset and after every ``env.step`` (the fall
+    included): a per-step hook, e.g. to render frames (``env_overrides={"render_mode": "rgb_array"}``)."""
     ctrl = task.controller
     spec = robot_spec(task.env_id)
     kwargs = {**ctrl.env_kwargs(), **task.env_overrides}
@@ -48,6 +51,8 @@ def run_episode(task: EpisodeTask) -> dict:
     try:
         obs, info = env.reset(seed=int(task.seed))
         ctrl.reset(task.omega, int(task.seed))
+        if on_step is not None:
+            on_step(env)
         base = env.unwrapped
         x0 = info["x"]
         limbs = list(spec.limb_index)
@@ -62,6 +67,8 @@ def run_episode(task: EpisodeTask) -> dict:
                     f"{ctrl.name} produced a non-finite action at step {t} (omega={task.omega}, seed={task.seed})"
                 )
             obs, reward, terminated, _, info = env.step(action)
+            if on_step is not None:
+                on_step(env)
             if info.get("nonfinite"):
                 raise CpgbenchError(f"non-finite state at step {t} (omega={task.omega}, seed={task.seed})")
             if terminated:

@@ -54,16 +54,34 @@ def git_commit() -> str:
         return "unknown"
 
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the repository (cpgbench/..)
+
+
+def repo_relative(path: str) -> str:
+    """``path`` relative to the repository root when it lies inside it (so that a stored path names the file
+    on any checkout), else as given."""
+    p = os.path.abspath(path)
+    return os.path.relpath(p, ROOT) if p.startswith(ROOT + os.sep) else path
+
+
+def _argv() -> list[str]:
+    """``sys.argv`` with a script file given by a path inside the repository written relative to it."""
+    if sys.argv and os.path.isfile(sys.argv[0]):
+        return [repo_relative(sys.argv[0]), *sys.argv[1:]]
+    return list(sys.argv)
+
+
 def argv_line() -> str:
     """This process's arguments as a shell command line (each quoted where needed), so that a command written
-    beside a result reruns verbatim: e.g. ``--group 'walks, one gait' passes``."""
-    return shlex.join(sys.argv)
+    beside a result reruns verbatim from the repository root: e.g. ``--group 'walks, one gait' passes``; a
+    script given by an absolute path inside the repository is written relative to it."""
+    return shlex.join(_argv())
 
 
 def provenance(**extra) -> dict:
     """Command line, git commit, host facts and the time; ``extra`` (seed, steps, wall time...) added."""
     return {
-        "command": " ".join(shlex.quote(a) for a in [os.path.basename(sys.executable)] + sys.argv),
+        "command": " ".join(shlex.quote(a) for a in [os.path.basename(sys.executable)] + _argv()),
         "git_commit": git_commit(),
         "python": platform.python_version(),
         "machine": f"{platform.machine()} {os.cpu_count()} cpus",

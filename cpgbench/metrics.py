@@ -243,8 +243,8 @@ def spectral_peak(x, dt: float, min_omega: float = 2.0) -> float:
 def spectral_share(x, dt: float, omega: float, half_width: float = 1.0, min_omega: float = 2.0) -> float:
     """The share of ``x``'s power (summed over channels, frequencies above ``min_omega``) within ``half_width``
     rad/s of ``omega``: 1 for a signal that moves only at omega, about a^2 / (a^2 + b^2) for a sinusoid of
-    amplitude a at omega beside one of amplitude b elsewhere.  Issue 6 uses it on a policy's actions: how much
-    of the motion is at the clock's frequency, as opposed to how fast a foot steps (the gait's dominant part)."""
+    amplitude a at omega beside one of amplitude b elsewhere.  On a policy's actions: how much of the motion is at
+    the clock's frequency, as opposed to how fast a foot steps (the gait's dominant part)."""
     w, p = _spectrum(x, dt)
     keep = w > min_omega
     total = p[keep].sum()
@@ -260,7 +260,7 @@ def phase_explained(phase, x, harmonics: int = 4) -> float:
     """The share of ``x``'s variance (T x channels, or T; summed over channels) that a function of ``phase``
     (rad, length T) explains: a least-squares fit on the Fourier features cos(k phase), sin(k phase), k = 1 ..
     ``harmonics``, made on the first half and scored on the second (1 - residual / variance there; below 0 where
-    the fit does worse than the second half's own mean).  Issue 6: how much of a policy's motion is a function of
+    the fit does worse than the second half's own mean).  On a policy's motion: how much of it is a function of
     its clock's phase — about 1 for a gait locked to the clock, about 0 for one at another frequency."""
     phase = np.asarray(phase, dtype=float)
     x = np.asarray(x, dtype=float)

@@ -14,6 +14,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# the control step of both robots (s): the stock env's 4 physics sub-steps of 0.004125 s per action
+CONTROL_DT = 0.0165
+
 
 @dataclass(frozen=True)
 class RobotSpec:

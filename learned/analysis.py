@@ -1,4 +1,4 @@
-"""What a trained run does, in the numbers issue 6 asks for: does it walk, does its gait follow omega, do its
+"""What a trained run does, in the numbers the project's bar asks for: does it walk, does its gait follow omega, do its
 encoded states turn at the oscillator's frequency.
 
 ``encoded_rotation`` runs one episode and measures, pair by pair, the encoded state's mean angular velocity
@@ -19,13 +19,13 @@ import numpy as np
 from cpgbench import metrics
 from cpgbench.envs import make_env
 from cpgbench.evaluator import evaluate
+from cpgbench.robots import CONTROL_DT as DT
 from cpgbench.stats import by_omega, tracking
-from learned.checkpoint import DT
 
 
 @dataclass(frozen=True)
 class Criteria:
-    """Issue 6's bar: walks (progress >= min_progress and no fall at every walk omega), modulates (monotonic
+    """The bar a run must meet: walks (progress >= min_progress and no fall at every walk omega), modulates (monotonic
     observed omega over the evaluation grid and slope vs cycle_omega >= min_slope), rotates (mean encoded
     angular velocity within max_rotation_err of cycle_omega at the trained omegas, measured over an episode of
     at least min_rotation_steps — a policy that falls at once has no rotation to speak of)."""
@@ -113,7 +113,7 @@ SHARE_HALF_WIDTH = 1.0  # rad/s either side of cycle_omega: ~2.4 frequency bins 
 def motion_spectrum(ctrl, omega: float, steps: int = 1000, skip: int = 100, seed: int = 0) -> dict:
     """One episode at ``omega``: after ``skip`` steps, where the policy's actions and its encoded states s_t have
     their spectral peak, and what share of their power lies within ``SHARE_HALF_WIDTH`` of ``cycle_omega``
-    (issue 6: a policy that keeps one gait for every omega can still put a small part of its motion at the
+    (a policy that keeps one gait for every omega can still put a small part of its motion at the
     clock's frequency, which an omega-conditioned encoder turns into a full-size rotation); and, for a clock
     recipe, the share of the actions' and of the normalized observation's variance that a function of the
     clock's phase explains (:func:`cpgbench.metrics.phase_explained`; what the clock-decoding term pays for).
@@ -235,7 +235,7 @@ def row_from_json(row: dict) -> dict:
 
 
 def walks_at(cell: dict, min_progress: float) -> bool:
-    """Issue 6's walk bar at one omega (a check row's ``per_omega`` entry): ``min_progress`` on every reset seed,
+    """The walk bar at one omega (a check row's ``per_omega`` entry): ``min_progress`` on every reset seed,
     no fall."""
     return bool(cell["min_progress"] >= min_progress and cell["falls"] == 0)
 

@@ -8,20 +8,28 @@ import torch
 
 from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError
+from cpgbench.robots import CONTROL_DT
 from learned.config import TrainConfig
+from learned.extensions import Extension, make_extensions
 from learned.model import Agent
 
-DT = 0.0165
+REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# what a shipped copy keeps: no optimizer or RNG state (a zoo policy is for evaluation, not for resuming)
+EXPORTED_KEYS = ("model", "normalizer", "config", "update", "timesteps", "wall_s", "ep_stats", "provenance",
+                 "config_changes")
 
 
-def build_agent(cfg: TrainConfig) -> Agent:
+def build_agent(cfg: TrainConfig, extensions: list[Extension] | None = None) -> Agent:
+    """The agent a config describes, with the modules of its extensions (``extensions``, default
+    :func:`learned.extensions.make_extensions`) attached."""
     spec = robot_spec(cfg.env_id)
     lo, hi = cfg.omega_bounds
-    return Agent(spec.obs_dim, spec.action_dim, cfg.variant, DT, cfg.oscillator, cfg.r0,
-                 omega_center=(lo + hi) / 2, omega_half=max((hi - lo) / 2, 1.0), hidden=cfg.hidden,
-                 value_hidden=cfg.value_hidden, policy_input=cfg.policy_input,
-                 init_log_std=cfg.init_log_std, clock_decoder=cfg.clock_decode > 0,
-                 omega_decoder=cfg.clock_decode > 0 and cfg.clock_decode_form == "gain")
+    agent = Agent(spec.obs_dim, spec.action_dim, cfg.variant, CONTROL_DT, cfg.oscillator, cfg.r0,
+                  omega_center=(lo + hi) / 2, omega_half=max((hi - lo) / 2, 1.0), hidden=cfg.hidden,
+                  value_hidden=cfg.value_hidden, policy_omega_fixed=cfg.policy_omega_fixed)
+    for ext in make_extensions(cfg) if extensions is None else extensions:
+        ext.attach(agent)
+    return agent
 
 
 def save_checkpoint(path: str, data: dict) -> None:
@@ -30,15 +38,12 @@ def save_checkpoint(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
-# config fields a resume may change (``--resume --change FIELD``): the clock-decoding term and its form, switched
-# on for a run that already walks (issue 6, sessions 20-21)
-CHANGEABLE = ("clock_decode", "clock_decode_form")
-
-
 def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | None = None,
-                    variant: str | None = None, allow: tuple[str, ...] = ()) -> dict:
-    """Load safely; one-line errors for a missing file, a non-checkpoint, or a mismatched env/variant/config
-    (``allow``: fields of :data:`CHANGEABLE` that may differ from ``expect``)."""
+                    variant: str | None = None) -> dict:
+    """Load safely (``weights_only=True``), its config migrated to the current version
+    (:meth:`TrainConfig.from_stored`, as ``ck["config_obj"]``); one-line errors for a missing file, a
+    non-checkpoint, a removed option, or a mismatched env/variant/config (``expect``: a resume's config, which
+    may differ in ``timesteps`` and ``workers`` only)."""
     if not os.path.exists(path):
         raise CpgbenchError(f"checkpoint not found: {path}")
     try:
@@ -47,17 +52,17 @@ def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | 
         raise CpgbenchError(f"{path} is not a loadable checkpoint ({type(exc).__name__})") from None
     if not isinstance(ck, dict) or "config" not in ck or "model" not in ck or "normalizer" not in ck:
         raise CpgbenchError(f"{path} is not a cpgbench checkpoint (no config/model)")
-    cfg = TrainConfig.from_dict(ck["config"])
+    try:
+        cfg = TrainConfig.from_stored(ck["config"])
+    except CpgbenchError as exc:
+        raise CpgbenchError(f"{path}: {exc}") from None
     if env_id is not None and cfg.env_id != env_id:
         raise CpgbenchError(f"{path} was trained on {cfg.env_id}, not {env_id}")
     if variant is not None and cfg.variant != variant:
         raise CpgbenchError(f"{path} is a {cfg.variant} checkpoint, not {variant}")
     if expect is not None:
         a, b = cfg.to_dict(), expect.to_dict()
-        bad = [k for k in allow if k not in CHANGEABLE]
-        if bad:
-            raise CpgbenchError(f"a resume cannot change {', '.join(bad)}; it can change {', '.join(CHANGEABLE)}")
-        diff = [k for k in a if k not in ("timesteps", "workers", *allow) and a[k] != b.get(k)]
+        diff = [k for k in a if k not in ("timesteps", "workers") and a[k] != b.get(k)]
         if diff:
             raise CpgbenchError(f"{path} was trained with different settings ({', '.join(diff)}); "
                                 "resume with the same options")
@@ -65,14 +70,25 @@ def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | 
     return ck
 
 
+def repo_relative(path: str) -> str:
+    """``path`` relative to the repository root where it lies inside it, else its base name (a shipped file
+    names no machine's directories)."""
+    full = os.path.abspath(path)
+    rel = os.path.relpath(full, REPO_ROOT)
+    return os.path.basename(full) if rel.startswith(os.pardir) else rel
+
+
 def export_checkpoint(src: str, dst: str) -> dict:
-    """A shippable copy of a checkpoint: weights, normalization statistics, config, counters, provenance and the
-    last beta of an adaptive-beta run, without the optimizer and RNG states (a zoo policy is for evaluation, not
-    for resuming)."""
+    """A shippable copy of a checkpoint (:data:`EXPORTED_KEYS`): its config in the current version's format, and
+    no absolute paths (its source named by :func:`repo_relative`)."""
     ck = load_checkpoint(src)
-    keep = {k: v for k, v in ck.items() if k in ("model", "normalizer", "config", "update", "timesteps", "wall_s",
-                                                 "ep_stats", "beta", "provenance",
-                                                 "config_changes")}
-    keep["exported_from"] = os.path.abspath(src)
+    keep = {k: v for k, v in ck.items() if k in EXPORTED_KEYS}
+    keep["config"] = ck["config_obj"].to_dict()
+    if "provenance" in keep:  # the command line that trained it, its paths inside the repository made relative
+        prov = dict(keep["provenance"])
+        if isinstance(prov.get("command"), str):
+            prov["command"] = prov["command"].replace(REPO_ROOT + os.sep, "")
+        keep["provenance"] = prov
+    keep["exported_from"] = repo_relative(src)
     save_checkpoint(dst, keep)
     return keep

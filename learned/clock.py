@@ -2,7 +2,7 @@
 
 In the thesis's recipe the field is applied to the *encoding* of the current observation, s_hat_{t+1} =
 s_t + dt V(s_t): nothing in the model runs at omega unless the encoder already rotates, and an encoder is free
-to take the gait's own phase (issue 6).  The ``clock`` recipe keeps the same vector field, prior and intrinsic
+to take the gait's own phase.  The ``clock`` recipe keeps the same vector field, prior and intrinsic
 reward, but propagates the prior's mean as a hidden state of its own — the HMM's latent of Fig. 3.2 — instead of
 re-deriving it from each observation:
 

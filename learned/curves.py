@@ -1,6 +1,6 @@
 """What a training curve did: the peak of a progress.csv column, where it came, and where the run ended.
 
-Issue 6's clock runs often walk best part-way through and then lose it once the intrinsic term reaches full
+Clock-recipe runs often walk best part-way through and then lose it once the intrinsic term reaches full
 weight; ``peak_and_final`` puts that in numbers (peak, the step and intrinsic weight at the peak, the final
 value, and the final value as a share of the peak) from the trainer's own progress.csv.
 """

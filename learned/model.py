@@ -8,17 +8,13 @@
 - Vector field: s_hat_{t+1} = s_t + dt * V_omega(s_t), Eq. 2.1 pair by pair, one Euler step of the env's
   control dt (:func:`cpgbench.oscillator.euler_step`, the project's own oscillator).
 - Policy pi(a_t | s_t, s_hat_{t+1}) (Eq. 3.4): two tanh layers of 256, Gaussian with a state-independent
-  log std (as in Stable-Baselines3; the thesis does not say).  The policy is fed the encoder *mean* mu_t as s_t
-  (deterministic control path, identical in training and evaluation).  ``policy_input="phase"`` (clock recipe
-  only) feeds (mu_t - c_t, c_{t+1}) instead: the same information less the clock's speed; ``"obs"`` feeds
-  (o_t, mu_t, c_{t+1}): the normalized observation beside the pair; ``"obs-clock"`` feeds (o_t, c_{t+1}): the
-  observation and the clock, the encoding reaching the policy only through the intrinsic reward.
+  log std, initially 0 (as in Stable-Baselines3; the thesis does not say).  The policy is fed the encoder *mean*
+  mu_t as s_t (deterministic control path, identical in training and evaluation); the clock recipe feeds its
+  clock's c_{t+1} as s_hat_{t+1}.  With a fixed policy omega W (CVAE, clock recipe) the policy's s_t is the
+  encoding at W at every omega (:meth:`Agent.policy_encoding`).
 - Value: two tanh layers of 64 on the normalized observation and the scaled omega (the value does not share
   the encoder; the thesis does not say).
-- Clock decoder (the clock recipe's ``clock_decode`` term, issue 6): D(c_t, omega), two tanh layers of 256 on
-  the clock's state and the scaled omega, predicting the normalized observation; fitted by least squares on each
-  rollout, apart from the thesis's decoder p(o_t | s_t).  The term's gain form adds D_0(omega), the same layers
-  on the scaled omega alone.
+- Extensions (:mod:`learned.extensions`) may attach modules of their own to the agent.
 - MLP variant: a standard PPO actor-critic on the observation alone.
 """
 
@@ -31,8 +27,6 @@ from torch import nn
 from torch.distributions import Normal
 
 from cpgbench.oscillator import euler_step
-
-DECODER_PREFIXES = ("clock_decoder.", "omega_decoder.")  # the clock-decoding term's weights (Agent.decoders)
 
 LOGSTD_MIN, LOGSTD_MAX = -6.0, 2.0
 
@@ -78,33 +72,18 @@ class Agent(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, variant: str, dt: float, form: str, r0: float,
                  omega_center: float, omega_half: float, hidden: int = 256, value_hidden: int = 64,
-                 policy_input: str = "state", init_log_std: float = 0.0, clock_decoder: bool = False,
-                 omega_decoder: bool = False):
+                 policy_omega_fixed: float = 0.0):
         super().__init__()
-        self.policy_input = policy_input
         self.variant, self.dt, self.form, self.r0 = variant, dt, form, r0
+        self.obs_dim, self.hidden = obs_dim, hidden
         self.omega_center, self.omega_half = omega_center, omega_half
+        self.policy_omega_fixed = policy_omega_fixed
         self.rep = RepresentationModel(obs_dim, variant == "cvae", hidden) if variant != "mlp" else None
-        pin = obs_dim if self.rep is None else (3 if policy_input == "obs" else 2) * obs_dim  # o, s, c: obs_dim each
+        pin = obs_dim if self.rep is None else 2 * obs_dim  # (s_t, s_hat_{t+1}): obs_dim each
         vin = obs_dim if self.rep is None else obs_dim + 1
         self.policy = mlp([pin, hidden, hidden, act_dim], out_gain=0.01)
-        self.log_std = nn.Parameter(torch.full((act_dim,), float(init_log_std)))
+        self.log_std = nn.Parameter(torch.zeros(act_dim))
         self.value_net = mlp([vin, value_hidden, value_hidden, 1], out_gain=1.0)
-        self.clock_decoder = mlp([obs_dim + 1, hidden, hidden, obs_dim], out_gain=1.0) if clock_decoder else None
-        # the gain form's baseline D_0(omega): the observation predicted from omega alone (built after the rest)
-        self.omega_decoder = mlp([1, hidden, hidden, obs_dim], out_gain=1.0) if omega_decoder else None
-
-    def decoders(self) -> list[nn.Module]:
-        """The clock-decoding term's decoders (fitted beside PPO, each with its own gradient clip)."""
-        return [m for m in (self.clock_decoder, self.omega_decoder) if m is not None]
-
-    def decode_omega(self, omega: torch.Tensor) -> torch.Tensor:
-        """D_0(omega): the normalized observation predicted from omega alone (the gain form's baseline)."""
-        return self.omega_decoder(self.scale_omega(omega))
-
-    def decode_clock(self, clock: torch.Tensor, omega: torch.Tensor) -> torch.Tensor:
-        """D(c_t, omega): the normalized observation predicted from the clock's state alone."""
-        return self.clock_decoder(torch.cat([clock, self.scale_omega(omega)], -1))
 
     def scale_omega(self, omega: torch.Tensor) -> torch.Tensor:
         return (omega - self.omega_center) / self.omega_half
@@ -116,40 +95,40 @@ class Agent(nn.Module):
         """s_hat_{t+1}: one Euler step of Eq. 2.1 from s_t (alpha = omega / 25)."""
         return euler_step(s, omega, self.dt, r0=self.r0, form=self.form)
 
+    def policy_encoding(self, obs: torch.Tensor, omega: torch.Tensor, mu: torch.Tensor | None) -> torch.Tensor | None:
+        """The encoding the policy is given for ``obs`` at the episode's ``omega``, whose own encoding is ``mu``:
+        ``mu`` itself, or with a fixed policy omega W (``policy_omega_fixed > 0``) the encoding at W, in training
+        and evaluation alike.  The one place this rule lives (collection, the PPO update, the controller)."""
+        if mu is None or self.policy_omega_fixed <= 0:
+            return mu
+        return self.encode(obs, torch.full_like(omega, self.policy_omega_fixed))[0]
+
     def input_from_mu(self, obs: torch.Tensor, mu: torch.Tensor | None, omega: torch.Tensor,
-                      clock_next: torch.Tensor | None = None, clock: torch.Tensor | None = None) -> torch.Tensor:
-        """The policy's input from an encoder mean: (s_t, s_hat_{t+1}), ``clock_next`` (the clock recipe)
-        replacing the field's prediction; with ``policy_input="phase"``, (s_t - c_t, c_{t+1}) (``clock`` is
-        c_t), with ``"obs"``, (o_t, s_t, c_{t+1}), with ``"obs-clock"``, (o_t, c_{t+1}); the observation itself
-        for the MLP (``mu`` is ``None``)."""
+                      clock_next: torch.Tensor | None = None) -> torch.Tensor:
+        """The policy's input from the encoding it is given, ``mu``: (s_t, s_hat_{t+1}), ``clock_next`` (the clock
+        recipe's c_{t+1}) replacing the field's prediction; the observation itself for the MLP (``mu`` is
+        ``None``)."""
         if self.rep is None:
             return obs
         nxt = self.predict(mu, omega) if clock_next is None else clock_next
-        if self.policy_input == "phase":
-            if clock is None or clock_next is None:
-                raise ValueError("policy input 'phase' needs the clock state c_t and c_{t+1}")
-            return torch.cat([mu - clock, nxt], -1)
-        if self.policy_input == "obs":
-            return torch.cat([obs, mu, nxt], -1)
-        if self.policy_input == "obs-clock":
-            return torch.cat([obs, nxt], -1)
         return torch.cat([mu, nxt], -1)
 
-    def make_policy_input(self, obs: torch.Tensor, omega: torch.Tensor, clock_next: torch.Tensor | None = None,
-                          clock: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """The policy's input (:meth:`input_from_mu`), encoding ``obs``; and s_t (``None`` for the MLP)."""
+    def policy_input(self, obs: torch.Tensor, omega: torch.Tensor,
+                     clock_next: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The policy's input for ``obs`` from scratch (:meth:`policy_encoding`, :meth:`input_from_mu`), and s_t,
+        the encoding at ``omega`` (``None`` for the MLP)."""
         mu = None if self.rep is None else self.encode(obs, omega)[0]
-        return self.input_from_mu(obs, mu, omega, clock_next, clock), mu
+        return self.input_from_mu(obs, self.policy_encoding(obs, omega, mu), omega, clock_next), mu
 
-    def dist(self, obs: torch.Tensor, omega: torch.Tensor, clock_next: torch.Tensor | None = None,
-             clock: torch.Tensor | None = None) -> tuple[Normal, torch.Tensor | None]:
-        x, mu = self.make_policy_input(obs, omega, clock_next, clock)
+    def dist(self, obs: torch.Tensor, omega: torch.Tensor,
+             clock_next: torch.Tensor | None = None) -> tuple[Normal, torch.Tensor | None]:
+        x, mu = self.policy_input(obs, omega, clock_next)
         return self.dist_from_input(x), mu
 
     def dist_from_mu(self, obs: torch.Tensor, mu: torch.Tensor | None, omega: torch.Tensor,
-                     clock_next: torch.Tensor | None = None, clock: torch.Tensor | None = None) -> Normal:
-        """:meth:`dist` from an already computed encoder mean ``mu`` (``None`` for the MLP)."""
-        return self.dist_from_input(self.input_from_mu(obs, mu, omega, clock_next, clock))
+                     clock_next: torch.Tensor | None = None) -> Normal:
+        """The policy's distribution from the encoding it is given, ``mu`` (``None`` for the MLP)."""
+        return self.dist_from_input(self.input_from_mu(obs, mu, omega, clock_next))
 
     def dist_from_input(self, x: torch.Tensor) -> Normal:
         return Normal(self.policy(x), self.log_std.exp().expand(x.shape[0], -1))

@@ -8,7 +8,8 @@ import torch
 from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError, check_omega
 from cpgbench.oscillator import cycle_frequency, euler_cycle
-from learned.checkpoint import DT, build_agent, load_checkpoint
+from cpgbench.robots import CONTROL_DT
+from learned.checkpoint import build_agent, load_checkpoint
 from learned.clock import SUBSTEPS, advance, project_to_cycle
 from learned.normalize import Normalizer
 
@@ -61,19 +62,16 @@ class LearnedController:
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = torch.as_tensor(self.norm.obs(obs[None]), dtype=torch.float32)
         w = torch.tensor([[self.omega if self.encoder_omega is None else self.encoder_omega]], dtype=torch.float32)
-        cn = c = None
+        cn = None
         if self.cfg.recipe == "clock" and self.agent.rep is not None:
             if self.clock is None:
                 mu0, _ = self.agent.encode(o, w)
                 self.clock = project_to_cycle(mu0.numpy().astype(float), self.cfg.r0)
-            c = torch.as_tensor(self.clock, dtype=torch.float32)
-            self.clock = advance(self.clock, np.array([self.omega]), DT, self.cfg.oscillator, self.cfg.r0)
+            self.clock = advance(self.clock, np.array([self.omega]), CONTROL_DT, self.cfg.oscillator, self.cfg.r0)
             cn = torch.as_tensor(self.clock, dtype=torch.float32)
-        x, mu = self.agent.make_policy_input(o, w, cn, c)
-        if self.cfg.policy_omega_fixed > 0:  # the policy's encoding at its fixed omega, as in training; s_t (the
-            # representation model's state, whose rotation the checks measure) stays at the episode's omega
-            w_pi = torch.tensor([[self.cfg.policy_omega_fixed]], dtype=torch.float32)
-            x = self.agent.input_from_mu(o, self.agent.encode(o, w_pi)[0], w, cn, c)
+        # s_t (the representation model's state, whose rotation the checks measure) is the encoding at the
+        # episode's omega; the policy is given the encoding its training gave it (Agent.policy_encoding)
+        x, mu = self.agent.policy_input(o, w, cn)
         self.last_state = None if mu is None else mu[0].numpy()
         return np.clip(self.agent.policy(x)[0].numpy(), -1.0, 1.0)  # as in training: the env's action box
 
@@ -86,7 +84,7 @@ class LearnedController:
         if self.agent.rep is None:  # the MLP reference has no oscillator
             return float("nan")
         if self.cfg.recipe == "clock":  # the clock's own discrete map (10 sub-steps), ~ cycle_frequency
-            return euler_cycle(omega, DT / SUBSTEPS, r0=self.cfg.r0, form=self.cfg.oscillator)[1]
+            return euler_cycle(omega, CONTROL_DT / SUBSTEPS, r0=self.cfg.r0, form=self.cfg.oscillator)[1]
         return cycle_frequency(omega, self.cfg.r0, self.cfg.oscillator)
 
     def in_training_range(self, omega: float) -> bool:

@@ -1,14 +1,19 @@
-"""The PPO update (clipped surrogate + value loss + lambda * negative ELBO), on a filled rollout buffer."""
+"""The PPO update (clipped surrogate + value loss + lambda * negative ELBO, and any extension's losses), on a
+filled rollout buffer."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from learned.config import TrainConfig
-from learned.model import DECODER_PREFIXES, Agent
+from learned.extensions import Extension
+from learned.model import Agent
+
+STAT_KEYS = ("policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl", "clip_frac")
 
 
 @dataclass
@@ -26,7 +31,6 @@ class Rollout:
     returns: np.ndarray
     clock: np.ndarray | None = None  # the clock recipe: c_t (KL prior mean) and c_{t+1} (policy input)
     clock_next: np.ndarray | None = None
-    policy_omega: np.ndarray | None = None  # a policy omega jitter or fixed omega: what the policy's encoding is given
 
     def flat(self) -> dict[str, torch.Tensor]:
         def f(x):
@@ -35,77 +39,89 @@ class Rollout:
         return {k: f(getattr(self, k)) for k in self.__dataclass_fields__ if getattr(self, k) is not None}
 
 
-def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: TrainConfig,
-               gen: torch.Generator) -> dict[str, float]:
-    """``epochs`` passes of ``minibatches`` minibatches; returns mean losses and diagnostics."""
+def ppo_losses(logp: torch.Tensor, old_logp: torch.Tensor, advantages: torch.Tensor, values: torch.Tensor,
+               returns: torch.Tensor, clip: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """PPO's clipped surrogate and value loss on one minibatch, and the probability ratio.
+
+    ratio = exp(logp - old_logp); A = the advantages normalized over the minibatch (mean 0, std 1 + 1e-8);
+    policy loss = -mean(min(ratio * A, clip(ratio, 1 - clip, 1 + clip) * A)); value loss = mean((V - R)^2)."""
+    ratio = (logp - old_logp).exp()
+    adv = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+    policy_loss = -torch.min(ratio * adv, ratio.clamp(1 - clip, 1 + clip) * adv).mean()
+    value_loss = ((values - returns) ** 2).mean()
+    return policy_loss, value_loss, ratio
+
+
+def _encodings(agent: Agent, m: dict[str, torch.Tensor]):
+    """(mu_t, its log std, mu_{t-1}) of a minibatch ``m``: the clock recipe needs no o_{t-1} (the clock's c_t is
+    the prior mean); the thesis encodes o_t and o_{t-1} in one pass, shared by the policy and the ELBO."""
+    if agent.rep is None:
+        return None, None, None
+    obs, w = m["obs"], m["omega"]
+    if "clock" in m:
+        mu, logstd = agent.encode(obs, w)
+        return mu, logstd, None
+    enc_mu, enc_logstd = agent.encode(torch.cat([obs, m["prev_obs"]]), torch.cat([w, w]))
+    n = len(obs)
+    return enc_mu[:n], enc_logstd[:n], enc_mu[n:]
+
+
+def _minibatch_loss(agent: Agent, b: dict, idx: torch.Tensor, cfg: TrainConfig,
+                    extensions: Sequence[Extension], stats: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The minibatch's total loss (its parts added to ``stats``), its new log-probs and ratio."""
+    m = {k: v[idx] for k, v in b.items()}
+    obs, w, clock = m["obs"], m["omega"], m.get("clock")
+    mu, logstd, mu_prev = _encodings(agent, m)
+    dist = agent.dist_from_mu(obs, agent.policy_encoding(obs, w, mu), w, m.get("clock_next"))
+    logp = dist.log_prob(m["actions"]).sum(-1)
+    pg, v_loss, ratio = ppo_losses(logp, m["logp"], m["advantages"], agent.value(obs, w), m["returns"], cfg.clip)
+    ent = dist.entropy().sum(-1).mean()
+    loss = pg + cfg.vf_coef * v_loss - cfg.ent_coef * ent
+    if agent.rep is not None and cfg.lam > 0:
+        ne, kl, rc = agent.neg_elbo_from(obs, mu, logstd, mu_prev, m["has_prev"], w, cfg.sigma_o, clock)
+        loss = loss + cfg.lam * ne.mean()
+        with torch.no_grad():
+            stats["neg_elbo"] += float(ne.mean())
+            stats["kl"] += float(kl.sum() / m["has_prev"].sum().clamp_min(1))
+            stats["recon"] += float(rc.mean())
+    for ext in extensions:
+        terms, logs = ext.losses(agent, m)
+        for term in terms:
+            loss = loss + term
+        for k, v in logs.items():
+            stats[k] = stats.get(k, 0.0) + v
+    stats["policy_loss"] += float(pg.detach())
+    stats["value_loss"] += float(v_loss.detach())
+    stats["entropy"] += float(ent.detach())
+    return loss, logp, ratio
+
+
+def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: TrainConfig, gen: torch.Generator,
+               extensions: Sequence[Extension] = ()) -> dict[str, float]:
+    """``epochs`` passes of ``minibatches`` minibatches; returns mean losses and diagnostics.  Each extension's
+    modules are clipped on their own, the rest of the agent together (:mod:`learned.extensions.base`)."""
     b = ro.flat()
     n = b["obs"].shape[0]
     mb = n // cfg.minibatches
-    use_elbo = agent.rep is not None and cfg.lam > 0
-    clock = "clock" in b
-    stats = {k: 0.0 for k in ("policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl",
-                              "clip_frac", "decode_loss")}
-    decode = agent.clock_decoder is not None and clock
-    base = agent.omega_decoder is not None and clock
-    # the decoders are fitted beside PPO, each gradient clipped on its own: their losses must not shrink the
-    # policy's step through the shared norm (without a decoder: every parameter, as before)
-    own = [p for n, p in agent.named_parameters() if not n.startswith(DECODER_PREFIXES)]
-    dec_params = [list(m.parameters()) for m in agent.decoders()]
+    stats = dict.fromkeys(STAT_KEYS, 0.0)
+    prefixes = tuple(p for ext in extensions for p in ext.prefixes())
+    own = [p for name, p in agent.named_parameters() if not name.startswith(prefixes)]
+    groups = [list(getattr(agent, name).parameters()) for ext in extensions for name in ext.module_names]
     count = 0
     for _ in range(cfg.epochs):
         perm = torch.randperm(n, generator=gen)
         for i in range(cfg.minibatches):
             idx = perm[i * mb : (i + 1) * mb]
-            obs, w = b["obs"][idx], b["omega"][idx]
-            mu = None
-            if agent.rep is not None and clock:  # the clock's c_t is the prior mean: o_{t-1} is not needed
-                mu, logstd = agent.encode(obs, w)
-                mu_prev = None
-            elif agent.rep is not None:  # one encoder pass for o_t and o_{t-1}, shared by the policy and the ELBO
-                enc_mu, enc_logstd = agent.encode(torch.cat([obs, b["prev_obs"][idx]]), torch.cat([w, w]))
-                mu, mu_prev, logstd = enc_mu[:mb], enc_mu[mb:], enc_logstd[:mb]
-            mu_pi = mu  # the policy's s_t: the ELBO's encoding, or one conditioned on the jittered omega
-            if agent.rep is not None and "policy_omega" in b:
-                mu_pi = agent.encode(obs, b["policy_omega"][idx])[0]
-            dist = agent.dist_from_mu(obs, mu_pi, w, b["clock_next"][idx] if clock else None,
-                                      b["clock"][idx] if clock else None)
-            logp = dist.log_prob(b["actions"][idx]).sum(-1)
-            ratio = (logp - b["logp"][idx]).exp()
-            adv = b["advantages"][idx]
-            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-            pg = -torch.min(ratio * adv, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv).mean()
-            v_loss = ((agent.value(obs, w) - b["returns"][idx]) ** 2).mean()
-            ent = dist.entropy().sum(-1).mean()
-            loss = pg + cfg.vf_coef * v_loss - cfg.ent_coef * ent
-            if use_elbo:
-                ne, kl, rc = agent.neg_elbo_from(obs, mu, logstd, mu_prev, b["has_prev"][idx], w,
-                                                 cfg.sigma_o, b["clock"][idx] if clock else None)
-                loss = loss + cfg.lam * ne.mean()
-                with torch.no_grad():
-                    stats["neg_elbo"] += float(ne.mean())
-                    stats["kl"] += float(kl.sum() / b["has_prev"][idx].sum().clamp_min(1))
-                    stats["recon"] += float(rc.mean())
-            if decode:  # least squares of D(c_t, omega) on o_t
-                d_loss = 0.5 * ((agent.decode_clock(b["clock"][idx], w) - obs) ** 2).sum(-1).mean()
-                loss = loss + d_loss
-                stats["decode_loss"] += float(d_loss.detach())
-            if base:  # least squares of D_0(omega) on o_t (the gain form's baseline)
-                loss = loss + 0.5 * ((agent.decode_omega(w) - obs) ** 2).sum(-1).mean()
+            loss, logp, ratio = _minibatch_loss(agent, b, idx, cfg, extensions, stats)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(own, cfg.max_grad_norm)
-            for params in dec_params:
+            for params in groups:
                 torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
             opt.step()
             with torch.no_grad():
-                lr = logp - b["logp"][idx]
-                stats["approx_kl"] += float(((lr.exp() - 1) - lr).mean())
+                log_ratio = logp - b["logp"][idx]
+                stats["approx_kl"] += float(((log_ratio.exp() - 1) - log_ratio).mean())
                 stats["clip_frac"] += float(((ratio - 1).abs() > cfg.clip).float().mean())
-            stats["policy_loss"] += float(pg.detach())
-            stats["value_loss"] += float(v_loss.detach())
-            stats["entropy"] += float(ent.detach())
             count += 1
-    out = {k: v / count for k, v in stats.items()}
-    if not decode:
-        out["decode_loss"] = float("nan")
-    return out
+    return {k: v / count for k, v in stats.items()}

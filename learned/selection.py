@@ -1,4 +1,4 @@
-"""Choosing one of a run's checkpoints (issue 6), and judging the choice on reset seeds it was not chosen on.
+"""Choosing one of a run's checkpoints, and judging the choice on reset seeds it was not chosen on.
 
 A run trained with ``--keep-every`` leaves a checkpoint every N updates.  Each candidate is scored by
 :func:`learned.analysis.check_run` on the *selection* reset seeds; :func:`choose` picks one by the fixed rule
@@ -83,7 +83,7 @@ FAILURE_MODES = ("fell", "veered", "short", "other")
 
 
 def failure_modes(rows: list[dict], omegas, min_progress: float = 500.0) -> dict:
-    """Why the cells (one check row at one omega) at ``omegas`` miss issue 6's walk bar (``min_progress`` on every
+    """Why the cells (one check row at one omega) at ``omegas`` miss the walk bar (``min_progress`` on every
     reset seed, no fall).  Each failing cell counts once, in the first mode it shows: *fell* (a fall on any reset
     seed), *veered* (mean |net turn| >= :data:`VEER_TURN`: the gait goes on, off the target), *short* (mean path
     < :data:`SHORT_PATH`: barely moved) or *other* (kept the heading and moved, too slowly).  Returns, for the

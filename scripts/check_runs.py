@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Score trained runs against issue 6's bar — walks at every walk omega, gait frequency follows omega, encoded
+"""Score trained runs against the family check — walks at every walk omega, gait frequency follows omega, encoded
 states turn at the cycle frequency — one row per checkpoint; writes check.json, check.md and each run's eval.csv.
 
   python scripts/check_runs.py --checkpoint runs/a/checkpoint.pt runs/b/checkpoint.pt --label a b --out DIR
@@ -11,92 +11,8 @@ import argparse
 import os
 import sys
 
-import numpy as np
-
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import checkpoint_labels, default_omegas, load_controller, progress_bar, run  # noqa: E402
-
-
-def _fmt(x: float, spec: str = ".0f") -> str:
-    return "—" if x is None or x != x else format(x, spec)
-
-
-def markdown(rows: list[dict], walk_omegas) -> str:
-    head = (["run", "recipe", "form", "steps"] + [f"progress @{w:g}" for w in walk_omegas]
-            + ["path m / abs net turn rad @" + ", ".join(f"{w:g}" for w in walk_omegas), "falls", "slope",
-               "monotonic", "err vs cycle (trained / untrained)", "encoded w / cycle (trained)",
-               "action-map corr with trained @" + ", ".join(f"{w:g}" for w in walk_omegas),
-               "heading R2 from s_t - c_t @" + ", ".join(f"{w:g}" for w in walk_omegas),
-               "mean progress, encoder conditioned on own omega / each trained omega",
-               "walks", "modulates", "rotates"])
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in rows:
-        po, trk = r["per_omega"], r["tracking"]
-        rot = "; ".join(f"{v['mean_angular_velocity']:.1f} / {v['cycle_omega']:.1f}" for v in r["rotation"].values())
-        cells = ([r["label"], r["recipe"], r["oscillator"], f"{r['timesteps'] / 1e6:.2f}M"]
-                 + [_fmt(po[w]["min_progress"]) for w in walk_omegas]
-                 + ["; ".join(f"{_fmt(po[w].get('path_length'))} / {_fmt(po[w].get('abs_net_turn'), '.1f')}"
-                              for w in walk_omegas),
-                    str(sum(v["falls"] for v in po.values())), _fmt(trk["slope_vs_cycle"], ".2f"),
-                    "yes" if trk["monotonic"] else "no",
-                    f"{_fmt(100 * trk.get('rel_err_cycle_trained', float('nan')), '.1f')} % / "
-                    f"{_fmt(100 * trk.get('rel_err_cycle_untrained', float('nan')), '.1f')} %",
-                    rot or "—",
-                    "; ".join("/".join(_fmt(c, ".2f") for c in r.get("gait_maps", {}).get(w, {}).values()) or "—"
-                              for w in walk_omegas),
-                    "; ".join(_fmt(r["heading"][w]["r2_from_latent"], ".2f") for w in walk_omegas)
-                    if r.get("heading") else "—",
-                    _swap_cell(r.get("swap"))]
-                 + ["yes" if r[k] else "**no**" for k in ("walks", "modulates", "rotates")])
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def _swap_cell(rows: list[dict] | None) -> str:
-    if not rows:
-        return "—"
-    by = {}
-    for x in rows:
-        by.setdefault(x["omega"], []).append(f"{x['mean_progress']:.0f}")
-    return "; ".join(f"@{w:g}: {' / '.join(v)}" for w, v in by.items())
-
-
-def group_markdown(rows: list[dict], groups: list[str], walk_omegas) -> str:
-    """One row per group (e.g. an ablation arm over its seeds): how many runs pass each bar, and means over runs
-    of the per-omega worst-case progress, the slope and the observed omega at the lowest and highest walk omega."""
-    lo, hi = min(walk_omegas), max(walk_omegas)
-    head = (["group", "runs"] + [f"mean min-progress @{w:g}" for w in walk_omegas]
-            + ["falls", "mean slope", f"mean observed omega @{lo:g} / @{hi:g}", "walks", "modulates", "rotates",
-               "passes"])
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for g in dict.fromkeys(groups):
-        rs = [r for r, k in zip(rows, groups) if k == g]
-        mean = lambda f, rs=rs: float(np.nanmean([f(r) for r in rs]))  # noqa: E731
-        cells = ([g, ", ".join(r["label"] for r in rs)]
-                 + [_fmt(mean(lambda r, w=w: r["per_omega"][w]["min_progress"])) for w in walk_omegas]
-                 + [str(sum(v["falls"] for r in rs for v in r["per_omega"].values())),
-                    _fmt(mean(lambda r: r["tracking"]["slope_vs_cycle"]), ".2f"),
-                    f"{_fmt(mean(lambda r: r['per_omega'][lo]['observed_omega']), '.1f')} / "
-                    f"{_fmt(mean(lambda r: r['per_omega'][hi]['observed_omega']), '.1f')}"]
-                 + [f"{sum(r[k] for r in rs)} / {len(rs)}" for k in ("walks", "modulates", "rotates", "passes")])
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def check_row(ctrl, path: str, label: str, omegas, seeds: int, crit, steps: int, ex, out: str,
-              first_seed: int = 0, extra: dict | None = None) -> dict:
-    """``learned.analysis.check_run`` of one checkpoint with a progress bar, its records written to
-    OUT/eval_<label>.csv; the row names the run (label, checkpoint, recipe, form, steps, seed, ``extra``)."""
-    from cpgbench.evaluator import write_csv
-    from learned.analysis import check_run
-
-    bar, cb = progress_bar(len(set(omegas) | set(crit.walk_omegas)) * seeds, f"check {label}")
-    res = check_run(ctrl, omegas, seeds, crit, steps, executor=ex, progress=cb, first_seed=first_seed)
-    bar.close()
-    write_csv(res.pop("records"), os.path.join(out, f"eval_{label}.csv"))
-    res.update(label=label, checkpoint=path, recipe=ctrl.cfg.recipe, oscillator=ctrl.cfg.oscillator,
-               timesteps=ctrl.timesteps, seed=ctrl.cfg.seed, **(extra or {}))
-    return res
+from _cli import checkpoint_labels, default_omegas, load_controller, run  # noqa: E402
 
 
 def main() -> None:
@@ -104,12 +20,14 @@ def main() -> None:
     from cpgbench.executor import EXECUTORS, make_executor
     from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
     from learned.analysis import Criteria, conditioning_swap, heading_information
+    from learned.checks import check_row, group_markdown, markdown
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", nargs="+", required=True)
     ap.add_argument("--label", nargs="*", default=None, help="one name per checkpoint (default: its folder)")
     ap.add_argument("--group", nargs="*", default=None,
-                    help="one group name per checkpoint (e.g. an ablation arm): adds a per-group summary table")
+                    help="one group name per checkpoint (e.g. one training configuration): adds a per-group "
+                         "summary table")
     ap.add_argument("--omegas", type=float, nargs="*", default=default_omegas())
     ap.add_argument("--seeds", type=int, default=2, help="reset seeds per omega")
     ap.add_argument("--first-seed", type=int, default=0,

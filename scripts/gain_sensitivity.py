@@ -18,7 +18,7 @@ def main() -> None:
     from cpgbench import plots
     from cpgbench.evaluator import write_csv
     from cpgbench.executor import EXECUTORS, make_executor
-    from cpgbench.io import atomic_write_json, provenance
+    from cpgbench.io import atomic_write_json, provenance, repo_relative
     from cpgbench.sensitivity import default_scales, summarize, sweep
 
     ap = argparse.ArgumentParser(description=__doc__)
@@ -58,7 +58,10 @@ def main() -> None:
             bar.close()
             groups[c.name] = recs
             all_recs += recs
-            summary["controllers"][c.name] = {"describe": c.describe(), "gain_kind": recs[0]["gain_kind"],
+            describe = c.describe()
+            if "file" in describe:  # stored relative to the repository: the summary names it on any checkout
+                describe["file"] = repo_relative(describe["file"])
+            summary["controllers"][c.name] = {"describe": describe, "gain_kind": recs[0]["gain_kind"],
                                               "by_omega": summarize(recs)}
     write_csv(all_recs, os.path.join(a.out, "sensitivity.csv"),
               extra_columns=("gain_kind", "gain_scale", "relative_progress"))

@@ -1,49 +1,152 @@
 #!/usr/bin/env python
-"""Optimize the trot CPG on Ant with CMA-ES (thesis Sec. 4.4).  Plain `python scripts/optimize_cpg.py` runs
-the embedded default config (about 10 minutes on 2 cores) into runs/cpg."""
+"""Optimize the trot CPG on Ant with CMA-ES (thesis Sec. 4.4).
+
+Plain `python scripts/optimize_cpg.py` runs the default config (about 10 minutes on 2 cores) into
+runs/cpg-ant-thesis-s1.  A folder that holds a run is never overwritten: continue it with --resume and the
+same options (a larger --generations extends it), or choose another --out.  Every finished generation is kept,
+so an interrupted run loses at most the generation in progress."""
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import shlex
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _cli import run  # noqa: E402
 
+DEFAULT_OUT = "runs/cpg-{env}-{form}-s{seed}"
+FORM_WORDS = {
+    "thesis": "thesis form (as printed: the cycle turns at omega / r0; learned policies default to "
+              "--oscillator angular)",
+    "angular": "angular form (the cycle turns at omega; the CPG's default is --oscillator thesis, the form of "
+               "the shipped zoo/cpg-thesis)",
+}
 
-def main() -> None:
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    pass
+
+
+def make_parser() -> argparse.ArgumentParser:
     from baselines.cpg import CPGConfig
-    from baselines.optimize import OptimizeConfig, optimize
+    from baselines.optimize import OptimizeConfig
     from cpgbench.executor import EXECUTORS
 
     d, dc = OptimizeConfig(), CPGConfig()
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--env", default=d.env_id)
-    ap.add_argument("--omegas", type=float, nargs="*", default=list(d.omegas))
-    ap.add_argument("--reset-seeds", type=int, nargs="+", default=list(d.reset_seeds))
-    ap.add_argument("--oscillator", choices=["thesis", "angular"], default=dc.form)
-    ap.add_argument("--position-gain", type=float, default=dc.position_gain)
-    ap.add_argument("--velocity-gain", type=float, default=dc.velocity_gain)
-    ap.add_argument("--steps", type=int, default=d.steps)
-    ap.add_argument("--popsize", type=int, default=d.popsize)
-    ap.add_argument("--generations", type=int, default=d.generations)
-    ap.add_argument("--sigma0", type=float, default=d.sigma0)
-    ap.add_argument("--workers", type=int, default=2, help="0 = serial and deterministic")
-    ap.add_argument("--executor", choices=EXECUTORS, default="local")
-    ap.add_argument("--ray-address", default=None)
-    ap.add_argument("--seed", type=int, default=d.seed)
-    ap.add_argument("--out", default="runs/cpg")
-    ap.add_argument("--resume", action="store_true")
-    a = ap.parse_args()
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=_Formatter)
+    ap.add_argument("--env", default=d.env_id, help="the PyBullet env (the trot CPG is defined for the Ant only)")
+    ap.add_argument("--omegas", type=float, nargs="*", default=list(d.omegas),
+                    help="omegas (rad/s) the fitness averages over")
+    ap.add_argument("--reset-seeds", type=int, nargs="+", default=list(d.reset_seeds),
+                    help="env reset seeds each omega runs from (integers >= 0)")
+    ap.add_argument("--oscillator", choices=["thesis", "angular"], default=dc.form,
+                    help="Eq. 2.1's form: thesis = as printed (cycle at omega / r0), angular = cycle at omega")
+    ap.add_argument("--position-gain", type=float, default=dc.position_gain, help="PyBullet position gain (> 0)")
+    ap.add_argument("--velocity-gain", type=float, default=dc.velocity_gain, help="PyBullet velocity gain (> 0)")
+    ap.add_argument("--steps", type=int, default=d.steps, help="control steps per episode")
+    ap.add_argument("--popsize", type=int, default=d.popsize, help="CMA-ES candidates per generation (>= 2)")
+    ap.add_argument("--generations", type=int, default=d.generations,
+                    help="generations in all (with --resume: the total to reach)")
+    ap.add_argument("--sigma0", type=float, default=d.sigma0,
+                    help="CMA-ES initial step size, in (0, 1] (parameters are scaled to [0, 1])")
+    ap.add_argument("--workers", type=int, default=2,
+                    help="worker processes (local executor); 0 = serial, in this process")
+    ap.add_argument("--executor", choices=EXECUTORS, default="local",
+                    help="serial, local (a process pool) or ray")
+    ap.add_argument("--ray-address", default=None, help="a running Ray cluster to join (with --executor ray)")
+    ap.add_argument("--seed", type=int, default=d.seed, help="CMA-ES seed (>= 1)")
+    ap.add_argument("--out", default=DEFAULT_OUT,
+                    help="the run's folder; {env}, {form} and {seed} are filled in")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue the run in --out: replay its stored generations exactly, then go on")
+    return ap
+
+
+def build(a: argparse.Namespace):
+    """The configs and the run folder from the arguments; every check runs here, before anything is written."""
+    from baselines.cpg import CPGConfig
+    from baselines.optimize import OptimizeConfig, check_out
+    from cpgbench.errors import CpgbenchError
+
+    limit = 4 * (os.cpu_count() or 1)
+    if a.workers < 0 or (a.executor == "local" and a.workers > limit):
+        raise CpgbenchError(f"--workers must be in 0..{limit} (4 x this machine's cores) for the "
+                            f"{a.executor} executor, got {a.workers}")
+    for name in ("position_gain", "velocity_gain"):
+        v = getattr(a, name)
+        if not (math.isfinite(v) and v > 0):
+            raise CpgbenchError(f"{name} must be > 0 and finite, got {v}")
+    if a.ray_address and a.executor != "ray":
+        raise CpgbenchError("--ray-address needs --executor ray")
     cpg = CPGConfig(form=a.oscillator, position_gain=a.position_gain, velocity_gain=a.velocity_gain)
     cfg = OptimizeConfig(env_id=a.env, omegas=tuple(a.omegas), reset_seeds=tuple(a.reset_seeds), steps=a.steps,
                          popsize=a.popsize, generations=a.generations, sigma0=a.sigma0, seed=a.seed, cpg=cpg)
-    res = optimize(cfg, a.out, workers=a.workers, executor_kind=a.executor, resume=a.resume,
-                   ray_address=a.ray_address)
-    print(f"best fitness {res['best_fitness']:.1f}; per-omega progress "
-          + ", ".join(f"{w}: {p:.0f}" for w, p in res["per_omega_progress"].items()))
-    print(f"wrote {os.path.join(a.out, 'cpg.json')}")
+    env = a.env.split("BulletEnv")[0].lower()
+    try:
+        out = a.out.format(env=env, form=a.oscillator, seed=a.seed)
+    except (KeyError, IndexError, ValueError) as exc:
+        raise CpgbenchError(f"--out {a.out!r}: only {{env}}, {{form}} and {{seed}} can be filled in ({exc})") from None
+    check_out(cfg, out, a.resume)
+    return cfg, out
+
+
+def header(cfg, out: str, a: argparse.Namespace) -> str:
+    n = len(cfg.omegas) * len(cfg.reset_seeds)
+    if a.executor == "serial" or (a.executor == "local" and a.workers == 0):
+        how = "serial (in this process)"
+    else:
+        how = f"{a.executor} executor, " + (f"{a.workers} worker{'s' if a.workers != 1 else ''}" if a.workers
+                                            else "a worker per CPU")
+    sizes = [(cfg.generations, "generation"), (cfg.popsize, "candidate"), (len(cfg.omegas), "omega"),
+             (len(cfg.reset_seeds), "reset seed"), (cfg.generations * cfg.popsize * n, "episode")]
+    g, c, w, s, e = (f"{k} {word}{'s' if k != 1 else ''}" for k, word in sizes)
+    return (f"CMA-ES on the trot CPG, Eq. 2.1 in its {FORM_WORDS[cfg.cpg.form]}\n"
+            f"{g} x {c} x {w} x {s} = {e} of {cfg.steps} steps, {how}; "
+            f"{'resuming' if a.resume else 'writing'} {out}")
+
+
+def footer(res: dict, out: str) -> str:
+    from baselines.optimize import RUN_FILES
+
+    q = lambda *p: shlex.quote(os.path.join(out, *p))  # noqa: E731
+    cpg = q("cpg.json")
+    lines = [f"best fitness {res['best_fitness']:.1f} (generation {res['best_generation']}); per-omega progress "
+             + ", ".join(f"{w}: {p:.0f}" for w, p in res["per_omega_progress"].items()), "wrote:"]
+    lines += [f"  {os.path.join(out, f)}" for f in RUN_FILES if os.path.exists(os.path.join(out, f))]
+    lines += ["next:",
+              f"  python scripts/evaluate.py --controller cpg --cpg {cpg} --seeds 3 --out {q('eval')}",
+              f"  python scripts/report.py --cpg {cpg} --seeds 3 --out {q('report')}",
+              f"  python scripts/gain_sensitivity.py --cpg {cpg} --out {q('sensitivity')}"]
+    return "\n".join(lines)
+
+
+def resume_command(out: str) -> str:
+    args = sys.argv[1:]
+    if not any(x == "--out" or x.startswith("--out=") for x in args):
+        args += ["--out", out]
+    if "--resume" not in args:
+        args.append("--resume")
+    return " ".join(shlex.quote(x) for x in ["python", "scripts/optimize_cpg.py", *args])
+
+
+def main() -> None:
+    from baselines.optimize import optimize
+
+    a = make_parser().parse_args()
+    cfg, out = build(a)
+    print(header(cfg, out, a), flush=True)
+    try:
+        res = optimize(cfg, out, workers=a.workers, executor_kind=a.executor, resume=a.resume,
+                       ray_address=a.ray_address)
+    except KeyboardInterrupt:
+        if os.path.exists(os.path.join(out, "config.json")):
+            print(f"\nthe finished generations are kept in {out}; continue with:\n  {resume_command(out)}",
+                  file=sys.stderr)
+        raise
+    print(footer(res, out))
 
 
 if __name__ == "__main__":

@@ -18,8 +18,8 @@ def main() -> None:
     from cpgbench import plots
     from cpgbench.io import atomic_write_json
     from cpgbench.oscillator import euler_cycle
+    from cpgbench.robots import CONTROL_DT as DT
     from learned.analysis import encoded_rotation
-    from learned.checkpoint import DT
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--checkpoint", required=True)

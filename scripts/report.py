@@ -15,6 +15,7 @@ from _cli import load_controller, progress_bar, run  # noqa: E402
 def main() -> None:
     from cpgbench.evaluator import evaluate, write_csv
     from cpgbench.executor import EXECUTORS, make_executor
+    from cpgbench.io import repo_relative
     from cpgbench.report import build_report
 
     ap = argparse.ArgumentParser(description=__doc__)
@@ -55,7 +56,10 @@ def main() -> None:
                     r["flag"] = "outside training range"
                 elif trained and r["omega"] not in trained:
                     r["flag"] = "untrained omega"
-            entries[c.name] = {"describe": c.describe(), "records": recs, "trained": trained, "control": c.control}
+            describe = c.describe()
+            if "file" in describe:  # stored relative to the repository: the report names it on any checkout
+                describe["file"] = repo_relative(describe["file"])
+            entries[c.name] = {"describe": describe, "records": recs, "trained": trained, "control": c.control}
             write_csv(recs, os.path.join(a.out, f"eval_{c.name}.csv"))
     build_report(entries, a.out)
     print(open(os.path.join(a.out, "report.md")).read())

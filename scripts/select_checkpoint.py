@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Choose one of a run's kept checkpoints (``train_learned.py --keep-every``) by issue 6's check on the selection
+"""Choose one of a run's kept checkpoints (``train_learned.py --keep-every``) by the family check on the selection
 reset seeds, then check the choice on held-out reset seeds: only the held-out verdict counts.  Writes, in OUT:
 candidates/<label>.json (one per candidate, reused by --resume), check.json (the candidates' check rows, the
 format of check_runs.py), heldout.json, selection.json / selection.md (the rule, the table, the choice, the
@@ -27,10 +27,9 @@ def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, 
     length and criteria)."""
     from dataclasses import asdict
 
-    from check_runs import check_row
-
     from cpgbench.io import atomic_write_json
     from learned.analysis import row_from_json
+    from learned.checks import check_row
 
     cache = os.path.join(out, "candidates", f"{label}.json")
     if a.resume and os.path.exists(cache):
@@ -47,12 +46,11 @@ def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, 
 
 
 def main() -> None:
-    from check_runs import markdown
-
     from cpgbench.errors import CpgbenchError
     from cpgbench.executor import EXECUTORS, make_executor
     from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
     from learned.analysis import Criteria
+    from learned.checks import markdown
     from learned.selection import (
         DEFAULT_CANDIDATES,
         RULE,
@@ -77,8 +75,8 @@ def main() -> None:
     ap.add_argument("--stages", type=int, default=2,
                     help="selection stages of SEEDS reset seeds each: stage k checks, on reset seeds k*SEEDS .. "
                          "(k+1)*SEEDS-1, the candidates that passed every earlier stage; the rule then looks at "
-                         "all of them (default 2: reset seeds 0 .. 2*SEEDS-1, issue 6's procedure; 1 = session "
-                         "17's first protocol)")
+                         "all of them (default 2: reset seeds 0 .. 2*SEEDS-1, the default procedure; 1: choose on "
+                         "the first stage alone)")
     ap.add_argument("--heldout-first-seed", type=int, default=None,
                     help="first held-out reset seed (default: SEEDS*STAGES, the first one not used for the choice)")
     ap.add_argument("--heldout-seeds", type=int, default=None, help="held-out reset seeds per omega (default SEEDS)")

@@ -1,9 +1,11 @@
 #!/usr/bin/env python
 """The zoo's results table, computed from what each zoo/<name>/ holds (config, provenance, eval/eval.csv,
 eval/summary.json) — nothing typed by hand.  Prints it, and with --write replaces the table between the
-``<!-- zoo-table -->`` markers of zoo/README.md.
+``<!-- zoo-table -->`` markers of zoo/README.md; with --check exits 1 when zoo/README.md's table is not the one
+computed now.
 
   python scripts/zoo_table.py --write
+  python scripts/zoo_table.py --check
 """
 
 from __future__ import annotations
@@ -74,25 +76,15 @@ def row(name: str) -> list[str] | None:
         slope_note = ""
         continuous = False
     else:
-        cfg = json.load(open(os.path.join(d, "config.json")))
+        from learned.config import TrainConfig
+
+        cfg = TrainConfig.from_stored(json.load(open(os.path.join(d, "config.json")))).to_dict()
         prov = json.load(open(os.path.join(d, "provenance.json")))
         kind = cfg["variant"].upper() + (f", {cfg['recipe']} recipe" if cfg["variant"] != "mlp" else " (PPO)")
-        if cfg.get("policy_input", "state") != "state":
-            kind += f", policy input {cfg['policy_input']}"
-        if cfg.get("target_angle", 0.0):
-            kind += f", target angle {cfg['target_angle']:g}"
-        if cfg.get("init_log_std", 0.0):
-            kind += f", initial log std {cfg['init_log_std']:g}"
-        if cfg.get("anneal_lr", False):
-            kind += f", lr {cfg['lr']:g} annealed to 0"
-        if cfg.get("beta_target", 0.0):
-            kind += f", beta adapted to tracking error {cfg['beta_target']:g}"
-        if cfg.get("policy_omega_jitter", 0.0):
-            kind += f", policy's encoding at omega + U(-{cfg['policy_omega_jitter']:g}, {cfg['policy_omega_jitter']:g})"
         if cfg.get("policy_omega_fixed", 0.0):
             kind += f", policy's encoding at omega {cfg['policy_omega_fixed']:g}"
-        if cfg.get("clock_decode", 0.0):
-            kind += f", clock-decoding term {cfg['clock_decode']:g} ({cfg.get('clock_decode_form', 'penalty')})"
+        if cfg.get("clock_decode"):
+            kind += f", clock-decoding gain {cfg['clock_decode']['coef']:g}"
         env, form = cfg["env_id"], cfg["oscillator"] if cfg["variant"] != "mlp" else "—"
         p_omega = _p_omega(cfg) if cfg["variant"] != "mlp" else "—"
         budget = f"{prov['timesteps'] / 1e6:.2f}M steps, seed {cfg['seed']}"
@@ -123,18 +115,27 @@ def main() -> None:
     from cpgbench.io import atomic_write_text
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--write", action="store_true", help="update zoo/README.md in place")
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--write", action="store_true", help="update zoo/README.md in place")
+    mode.add_argument("--check", action="store_true",
+                      help="exit 1 when zoo/README.md's table differs from the one computed from the entries")
     a = ap.parse_args()
     t = table()
+    path = os.path.join(ZOO, "README.md")
+    text = open(path).read()
+    if BEGIN not in text or END not in text:
+        raise CpgbenchError(f"{path} has no {BEGIN} ... {END} markers")
+    head, rest = text.split(BEGIN, 1)
+    if a.check:
+        if rest.split(END, 1)[0].strip() != t.strip():
+            print("zoo/README.md's table is stale: run python scripts/zoo_table.py --write", file=sys.stderr)
+            sys.exit(1)
+        print("zoo/README.md's table is up to date")
+        return
     print(t)
     if a.write:
-        path = os.path.join(ZOO, "README.md")
-        text = open(path).read()
-        if BEGIN not in text or END not in text:
-            raise CpgbenchError(f"{path} has no {BEGIN} ... {END} markers")
-        head, rest = text.split(BEGIN, 1)
         atomic_write_text(path, head + BEGIN + "\n" + t + END + rest.split(END, 1)[1])
-        print(f"wrote {path}")
+        print(f"wrote {os.path.relpath(path)}")
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
-"""Issue 6's scoring: the verdict logic on hand-made numbers, and the encoded-rotation measurement on the
-shipped clock-recipe policy (a short real PyBullet run)."""
+"""The family check: the verdict logic on hand-made numbers, its tables, and the encoded-rotation measurement on
+the shipped clock-recipe policy (a short real PyBullet run)."""
 
 import os
 
@@ -70,12 +70,7 @@ def test_phase_map_of_a_synthetic_gait():
 
 
 def test_group_summary_counts_runs_and_averages_over_them():
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(
-        "check_runs", os.path.join(os.path.dirname(__file__), "..", "scripts", "check_runs.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    from learned.checks import group_markdown, markdown
 
     def row(label, progress, slope, walks):
         po = {w: {"min_progress": p, "falls": 0, "observed_omega": w * slope} for w, p in
@@ -85,9 +80,16 @@ def test_group_summary_counts_runs_and_averages_over_them():
 
     rows = [row("a0", (600, 600, 600, 600), 1.0, True), row("a1", (0, 200, 400, 600), 0.0, False),
             row("b0", (100, 100, 100, 100), 1.0, False)]
-    md = mod.group_markdown(rows, ["a", "a", "b"], (10.0, 15.0, 20.0, 25.0)).splitlines()
+    md = group_markdown(rows, ["a", "a", "b"], (10.0, 15.0, 20.0, 25.0)).splitlines()
     assert md[2] == "| a | a0, a1 | 300 | 400 | 500 | 600 | 0 | 0.50 | 5.0 / 12.5 | 1 / 2 | 1 / 2 | 2 / 2 | 1 / 2 |"
     assert md[3].startswith("| b | b0 | 100 |") and md[3].endswith("| 0 / 1 | 1 / 1 | 1 / 1 | 0 / 1 |")
+    # the per-run table: one line per row, a dash for what was not measured, the verdicts last
+    for r in rows:
+        r.update(recipe="clock", oscillator="angular", timesteps=1_500_000, rotation={},
+                 tracking={**r["tracking"], "monotonic": True})
+    per_run = markdown(rows, (10.0, 15.0, 20.0, 25.0)).splitlines()
+    assert len(per_run) == 2 + len(rows) and per_run[2].startswith("| a0 | clock | angular | 1.50M | 600 | 600 |")
+    assert per_run[3].endswith("| **no** | **no** | yes |") and "| — |" in per_run[3]
 
 
 def test_heading_information_reads_the_heading_exactly_from_the_observation():

@@ -1,11 +1,13 @@
 import json
 import os
 
+import gymnasium
 import numpy as np
 import pytest
 
 from baselines.cpg import DT, FORMS, CPGConfig, CPGController, cpg_derivative, load_cpg, trot_phases
 from baselines.optimize import INITIAL_PARAMS, OptimizeConfig, optimize
+from cpgbench.envs import make_env
 from cpgbench.errors import CpgbenchError
 from cpgbench.evaluator import evaluate
 
@@ -97,3 +99,34 @@ def test_shipped_cpg_walks_at_every_omega_and_steps_at_its_cycle_frequency(name)
         assert not r["fell"], r["omega"]
         assert r["progress_return"] > 0, (r["omega"], r["progress_return"])
         assert r["observed_omega"] == pytest.approx(r["cycle_omega"], rel=0.15), r["omega"]
+
+
+def _progress_300(ctrl, wrap, omega=25.0, seed=0):
+    env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
+    if wrap:
+        env = gymnasium.wrappers.ClipAction(env)
+    obs, _ = env.reset(seed=seed)
+    ctrl.reset(omega, seed)
+    total, outside = 0.0, 0.0
+    space = env.unwrapped.action_space
+    for _ in range(300):
+        a = ctrl.act(obs)
+        outside = max(outside, float(np.max(np.maximum(space.low - a, a - space.high))))
+        obs, _, term, _, info = env.step(a)
+        total += info["progress"]
+        if term:
+            break
+    env.close()
+    return total, outside
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("name", _shipped())
+def test_clip_action_changes_nothing_for_the_shipped_cpg(name):
+    """The CPG's targets are radians, the units of the position-mode action space (the joint limits), and the
+    env clips them to the limits itself: through ClipAction the episode is the same."""
+    plain, outside = _progress_300(load_cpg(os.path.join(ZOO, name, "cpg.json")), wrap=False)
+    clipped, _ = _progress_300(load_cpg(os.path.join(ZOO, name, "cpg.json")), wrap=True)
+    assert clipped == plain and plain > 100
+    if name == "cpg-thesis":
+        assert outside > 0.1  # it asks for targets past the hip limits, which the env clips

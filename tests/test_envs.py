@@ -2,7 +2,7 @@ import gymnasium
 import numpy as np
 import pytest
 
-from cpgbench.envs import SUPPORTED_ENVS, make_env, robot_spec
+from cpgbench.envs import SUPPORTED_ENVS, joint_limits, make_env, robot_spec
 from cpgbench.errors import CpgbenchError
 
 
@@ -115,3 +115,39 @@ def test_nonfinite_action_is_a_clear_error():
     env.reset(seed=0)
     with pytest.raises(CpgbenchError, match="non-finite"):
         env.step(np.full(8, np.nan))
+
+
+@pytest.mark.parametrize("env_id", SUPPORTED_ENVS)
+def test_action_space_is_torque_box_or_joint_limits_in_radians(env_id):
+    n = robot_spec(env_id).action_dim
+    torque = make_env(env_id).action_space
+    assert torque == gymnasium.spaces.Box(-1.0, 1.0, (n,), np.float32)
+    pos = make_env(env_id, control="position").action_space
+    lower, upper = joint_limits(env_id)
+    assert pos.dtype == np.float32 and pos.shape == (n,)
+    # exactly the limits (they are float32 numbers): ClipAction clips to the very bounds the env clips to
+    assert np.array_equal(pos.low.astype(np.float64), lower) and np.array_equal(pos.high.astype(np.float64), upper)
+    assert np.all(lower < upper)
+    if env_id == "AntBulletEnv-v0":
+        np.testing.assert_allclose(lower[1::2], [0.5236, -1.7453, -1.7453, 0.5236], atol=1e-4)
+        np.testing.assert_allclose(upper[1::2], [1.7453, -0.5236, -0.5236, 1.7453], atol=1e-4)
+    else:
+        np.testing.assert_allclose([lower[-1], upper[-1]], [-3.1, -0.3], atol=1e-6)
+
+
+@pytest.mark.sim
+@pytest.mark.parametrize("env_id", SUPPORTED_ENVS)
+def test_position_mode_limits_are_the_simulated_ones_and_targets_beyond_them_are_clipped(env_id):
+    a, b = make_env(env_id, control="position"), make_env(env_id, control="position")
+    a.reset(seed=3)
+    b.reset(seed=3)
+    u = a.unwrapped
+    np.testing.assert_array_equal(u.joint_lower, a.action_space.low.astype(np.float64))
+    np.testing.assert_array_equal(u.joint_upper, a.action_space.high.astype(np.float64))
+    rng = np.random.default_rng(0)
+    span = u.joint_upper - u.joint_lower
+    for _ in range(50):
+        wild = rng.uniform(u.joint_lower - span, u.joint_upper + span)  # most of it outside the limits
+        sa, sb = a.step(wild), b.step(np.clip(wild, a.action_space.low, a.action_space.high))
+        np.testing.assert_array_equal(sa[0], sb[0])
+        assert sa[1] == sb[1]

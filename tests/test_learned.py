@@ -1,5 +1,9 @@
 import csv
+import glob
+import json
+import math
 import os
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -8,11 +12,14 @@ import torch
 from cpgbench.errors import CpgbenchError
 from cpgbench.evaluator import evaluate
 from cpgbench.oscillator import euler_step
+from cpgbench.robots import CONTROL_DT
 from learned.checkpoint import build_agent, load_checkpoint
-from learned.config import TrainConfig, table_defaults
+from learned.config import CONFIG_VERSION, TrainConfig, table_defaults
+from learned.extensions import ClockDecodeConfig
 from learned.policy import LearnedController
-from learned.trainer import intrinsic_weight, static_floor, train
+from learned.trainer import intrinsic_reward, intrinsic_weight, train
 
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 TINY = dict(num_envs=2, n_steps=64, minibatches=4, epochs=2, workers=0, checkpoint_every=2)
 
 
@@ -22,7 +29,7 @@ def test_model_vector_field_is_the_project_oscillator(form):
     agent = build_agent(cfg)
     s = torch.randn(5, 28)
     w = torch.tensor([[10.0], [12.0], [15.0], [20.0], [25.0]])
-    ref = np.stack([euler_step(s[i].numpy().astype(float), float(w[i]), 0.0165, form=form) for i in range(5)])
+    ref = np.stack([euler_step(s[i].numpy().astype(float), float(w[i]), CONTROL_DT, form=form) for i in range(5)])
     np.testing.assert_allclose(agent.predict(s, w).numpy(), ref, rtol=1e-5, atol=1e-5)
 
 
@@ -42,12 +49,31 @@ def test_kl_matches_closed_form_and_is_masked_at_resets():
     assert kl[2] == 0
 
 
-def test_static_floor_is_the_penalty_of_a_static_state():
-    cfg = TrainConfig(**TINY, timesteps=1024)
-    s = np.full(28, 2.4 / np.sqrt(2))  # every pair on the limit cycle
-    pred = euler_step(s, 10.0, 0.0165)
-    d2 = ((s - pred) ** 2).sum()  # a state that does not move is off by the field's step
-    assert d2 == pytest.approx(static_floor(cfg, np.array(10.0), 14, 0.0165), rel=1e-6)
+def test_intrinsic_reward_of_each_recipe():
+    d2 = np.array([0.0, 2.88, 5.76])
+    thesis = TrainConfig(beta=10.0)
+    r, err = intrinsic_reward(thesis, d2, 0.5, n_pairs=2)  # Eq. 3.5: no ramp, no normalization
+    np.testing.assert_allclose(r, -10.0 * d2)
+    assert err is None
+    clock = TrainConfig(recipe="clock", beta=2.0, r0=1.2)  # e = d2 / (n_pairs r0^2), paid at the ramp's weight
+    r, err = intrinsic_reward(clock, d2, 0.5, n_pairs=2)
+    np.testing.assert_allclose(err, [0.0, 1.0, 2.0])
+    np.testing.assert_allclose(r, [0.0, -1.0, -2.0])
+
+
+def test_landed_obs_is_the_final_observation_where_an_episode_ended():
+    from learned.normalize import Normalizer
+    from learned.trainer import landed_obs
+
+    norm = Normalizer(2, 3, 0.99)
+    norm.obs(np.array([[1.0, 2.0], [3.0, 6.0]]), update=True)
+    nxt = np.arange(6.0).reshape(3, 2)
+    final = np.full((3, 2), 4.0)
+    done = np.array([False, True, False])
+    got = landed_obs(nxt, done, final, norm)
+    np.testing.assert_array_equal(got[[0, 2]], nxt[[0, 2]])
+    np.testing.assert_allclose(got[1], norm.obs(final[1:2])[0])
+    assert np.array_equal(landed_obs(nxt, np.zeros(3, bool), None, norm), nxt)
 
 
 def test_bad_configs():
@@ -61,28 +87,68 @@ def test_bad_configs():
         load_checkpoint("/nonexistent/checkpoint.pt")
     with pytest.raises(CpgbenchError, match="warmup"):
         TrainConfig(warmup_start=0.2, warmup_end=1.5)
-    for bad in (-1.0, 3.5, float("nan")):
-        with pytest.raises(CpgbenchError, match="target angle"):
-            TrainConfig(target_angle=bad)
-    for bad in (-6.0, 2.0, float("nan")):
-        with pytest.raises(CpgbenchError, match="initial log std"):
-            TrainConfig(init_log_std=bad)
+    with pytest.raises(CpgbenchError, match="unknown recipe 'warmup-floor'"):
+        TrainConfig(recipe="warmup-floor")
+    with pytest.raises(CpgbenchError, match="config version 1"):
+        TrainConfig(version=1)
 
 
-def test_initial_log_std_sets_the_first_policy_and_only_it():
-    from learned.checkpoint import build_agent
-    torch.manual_seed(0)
-    a = build_agent(TrainConfig(init_log_std=-1.0, recipe="clock", policy_input="obs-clock"))
-    torch.manual_seed(0)
-    b = build_agent(TrainConfig(recipe="clock", policy_input="obs-clock"))
-    torch.testing.assert_close(a.log_std.detach(), torch.full((8,), -1.0))
-    torch.testing.assert_close(b.log_std.detach(), torch.zeros(8))
-    # every other weight is drawn identically: the option changes the initial std and nothing else
-    sa, sb = a.state_dict(), b.state_dict()
-    assert all(torch.equal(sa[k], sb[k]) for k in sa if k != "log_std")
-    obs = torch.zeros(1, 28)
-    dist = a.dist_from_input(a.input_from_mu(obs, torch.zeros(1, 28), torch.tensor([10.0]), torch.zeros(1, 28)))
-    torch.testing.assert_close(dist.stddev, torch.full((1, 8), float(np.exp(-1.0))))
+def test_from_dict_round_trips_and_refuses_unknown_keys():
+    cfg = table_defaults("AntBulletEnv-v0", "cvae", "clock-gain", omegas=(), omega_range=(8.0, 20.0))
+    d = json.loads(json.dumps(cfg.to_dict()))  # as config.json stores it: lists, a nested mapping
+    assert d["version"] == CONFIG_VERSION and d["clock_decode"] == {"coef": 1.0}
+    assert TrainConfig.from_dict(d) == cfg
+    assert TrainConfig.from_dict({"seed": 3}) == TrainConfig(seed=3)  # missing fields take their defaults
+    with pytest.raises(CpgbenchError, match=r"^unknown config keys: bogus, policy_input$"):
+        TrainConfig.from_dict({**d, "policy_input": "state", "bogus": 1})
+    with pytest.raises(CpgbenchError, match="config version 3"):
+        TrainConfig.from_dict({**d, "version": 3})
+    with pytest.raises(CpgbenchError, match="^unknown clock_decode keys: form$"):
+        TrainConfig.from_dict({**d, "clock_decode": {"coef": 1.0, "form": "gain"}})
+
+
+V1_ONLY = {"intrinsic_norm": True, "policy_input": "state", "target_angle": 0.0, "init_log_std": 0.0,
+           "anneal_lr": False, "beta_target": 0.0, "beta_rate": 0.05, "policy_omega_jitter": 0.0, "clock_decode": 0.0,
+           "clock_decode_form": "penalty"}
+
+
+def _v1(**fields) -> dict:
+    """A version-1 config dict: no version key, and the fields version 2 removed (at their defaults unless
+    ``fields`` sets them)."""
+    d = TrainConfig(**{k: v for k, v in fields.items() if k not in V1_ONLY}).to_dict()
+    del d["version"]
+    d.update(V1_ONLY)
+    d.update({k: v for k, v in fields.items() if k in V1_ONLY})
+    return d
+
+
+def test_migration_of_version_1_configs():
+    assert TrainConfig.from_stored(_v1(seed=4)) == TrainConfig(seed=4)  # removed fields at their old defaults
+    old = {k: v for k, v in _v1().items() if k not in ("clock_decode", "clock_decode_form", "beta_target")}
+    assert TrainConfig.from_stored(old) == TrainConfig()  # older still: the fields were not there yet
+    gain = _v1(recipe="clock", beta=1.0, clock_decode=1.0, clock_decode_form="gain")
+    assert TrainConfig.from_stored(gain) == TrainConfig(recipe="clock", beta=1.0,
+                                                        clock_decode=ClockDecodeConfig(coef=1.0))
+    with pytest.raises(CpgbenchError, match="unknown config keys"):
+        TrainConfig.from_dict(_v1())  # from_dict reads the current version only
+    for fields, what in ((dict(policy_input="obs-clock"), "policy_input='obs-clock'"),
+                         (dict(target_angle=0.785), "target_angle=0.785"),
+                         (dict(anneal_lr=True), "anneal_lr=True"),
+                         (dict(recipe="clock", beta=1.0, clock_decode=1.0), "'penalty' form"),
+                         (dict(recipe="warmup-floor"), "recipe 'warmup-floor'")):
+        d = _v1(**{k: v for k, v in fields.items() if k != "recipe"})
+        d.update({k: v for k, v in fields.items() if k == "recipe"})
+        with pytest.raises(CpgbenchError) as e:
+            TrainConfig.from_stored(d)
+        msg = str(e.value)
+        assert what in msg and "removed" in msg and "git checkout 75155b6" in msg and "\n" not in msg
+
+
+def test_a_checkpoint_with_a_removed_option_is_a_one_line_error(tmp_path):
+    path = tmp_path / "old.pt"
+    torch.save({"config": _v1(init_log_std=-2.0), "model": {}, "normalizer": {}}, path)
+    with pytest.raises(CpgbenchError, match=r"old.pt: init_log_std=-2.0: this option was removed .*75155b6"):
+        load_checkpoint(str(path))
 
 
 def test_recipe_defaults_keep_table_4_2_for_the_thesis_recipe():
@@ -100,7 +166,7 @@ def test_recipe_defaults_keep_table_4_2_for_the_thesis_recipe():
         TrainConfig(variant="mlp", recipe="clock")
 
 
-def test_the_clock_fixed_preset_is_the_clock_recipe_with_the_fixed_arms_settings():
+def test_the_clock_fixed_preset_is_the_clock_recipe_with_the_default_procedures_settings():
     """The scripts' default: recipe clock, 2e6 steps, the ramp over 0.3M-0.9M steps, the CVAE policy's encoding
     at the top trained omega; `clock` alone keeps its meaning (old commands and checkpoints)."""
     f = table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed")
@@ -115,9 +181,7 @@ def test_the_clock_fixed_preset_is_the_clock_recipe_with_the_fixed_arms_settings
     assert table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed", omegas=(),
                           omega_range=(8.0, 20.0)).policy_omega_fixed == 20.0
     assert table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed", policy_omega_fixed=0.0).policy_omega_fixed == 0
-    # the VAE's encoder ignores omega, and the obs-clock input has no encoding: no fixed omega for either
-    assert table_defaults("AntBulletEnv-v0", "vae", "clock-fixed").policy_omega_fixed == 0.0
-    assert table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed", policy_input="obs-clock").policy_omega_fixed == 0
+    assert table_defaults("AntBulletEnv-v0", "vae", "clock-fixed").policy_omega_fixed == 0.0  # ignores omega
     m = table_defaults("AntBulletEnv-v0", "mlp", "clock-fixed")
     assert (m.recipe, m.timesteps) == ("thesis", 3_000_000)
     with pytest.raises(CpgbenchError, match="unknown recipe"):
@@ -142,85 +206,140 @@ def test_a_longer_budget_at_a_resume_is_recorded_and_refused_where_the_ramp_woul
     # mid-ramp (0.6M: weight 0.5 of 2e6, 0.071 of 3.5e6) the weight would jump: refused
     with pytest.raises(CpgbenchError, match=r"ramp's weight \(0.500 -> 0.071\); resume with --timesteps 2000000"):
         budget_change(old, new, 600_000)
-    # no ramp (the thesis), or an annealed rate (stretched, as documented): recorded
-    assert budget_change(TrainConfig(), TrainConfig(timesteps=4_000_000), 1_000_000)["to"] == 4_000_000
-    assert budget_change(TrainConfig(anneal_lr=True), TrainConfig(anneal_lr=True, timesteps=4_000_000),
-                         1_000_000)["from"] == 3_000_000
+    assert budget_change(TrainConfig(), TrainConfig(timesteps=4_000_000), 1_000_000)["to"] == 4_000_000  # no ramp
 
 
-def test_learning_rate_is_constant_or_decays_linearly_to_zero():
-    from learned.trainer import learning_rate
-    const, decay = TrainConfig(lr=1e-4), TrainConfig(lr=1e-4, anneal_lr=True)
-    assert [learning_rate(const, i, 4) for i in range(4)] == [1e-4] * 4
-    assert [learning_rate(decay, i, 4) for i in range(4)] == pytest.approx([1e-4, 7.5e-5, 5e-5, 2.5e-5])
+# ---------------------------------------------------------------------------------------------- PPO by hand
+def test_ppo_losses_are_the_clipped_surrogate_and_the_value_loss_by_hand():
+    from learned.ppo import ppo_losses
+
+    ratio = [1.0, 1.5, 0.5, 1.1]
+    raw_adv = [1.0, -1.0, 2.0, 0.0]
+    values, returns = [1.0, 2.0, 3.0, 4.0], [1.0, 0.0, 3.0, 6.0]
+    t = lambda x: torch.tensor(x, dtype=torch.float64)  # noqa: E731
+    pg, v_loss, r = ppo_losses(t([math.log(x) for x in ratio]), t([0.0] * 4), t(raw_adv), t(values), t(returns), 0.2)
+    # advantages normalized over the minibatch: mean 0.5, (unbiased) std sqrt(5/3)
+    std = math.sqrt(sum((a - 0.5) ** 2 for a in raw_adv) / 3)
+    adv = [(a - 0.5) / (std + 1e-8) for a in raw_adv]
+    # sample by sample: the clipped ratio is 1, 1.2, 0.8, 1.1; the pessimistic (smaller) term is taken
+    assert adv[1] < 0 and adv[2] > 0
+    terms = [1.0 * adv[0],          # inside the clip range
+             1.5 * adv[1],          # ratio above 1.2 with A < 0: the unclipped term is the smaller, kept
+             0.5 * adv[2],          # ratio below 0.8 with A > 0: the unclipped term is the smaller, kept
+             1.1 * adv[3]]          # inside the clip range
+    assert float(pg) == pytest.approx(-sum(terms) / 4, rel=1e-12)
+    assert float(v_loss) == pytest.approx((0 + 4 + 0 + 4) / 4)
+    np.testing.assert_allclose(r.numpy(), ratio)
+    # where clipping binds (ratio 1.5 with A > 0, ratio 0.5 with A < 0) the clipped term is taken and has no gradient
+    lp = t([math.log(1.5), math.log(0.5)]).requires_grad_()
+    a2 = t([1.0, -1.0])
+    pg2, _, _ = ppo_losses(lp, t([0.0, 0.0]), a2, t([0.0, 0.0]), t([0.0, 0.0]), 0.2)
+    a_n = [1 / (math.sqrt(2) + 1e-8), -1 / (math.sqrt(2) + 1e-8)]
+    assert float(pg2.detach()) == pytest.approx(-(1.2 * a_n[0] + 0.8 * a_n[1]) / 2, rel=1e-12)
+    pg2.backward()
+    assert lp.grad.abs().max() == 0
 
 
-def test_adaptive_beta_steps_toward_the_target_and_stays_in_bounds():
-    from learned.trainer import adapt_beta
-    fixed = TrainConfig(recipe="clock", beta=1.0)
-    assert adapt_beta(fixed, 1.0, 0.5) == 1.0  # beta_target 0: a fixed beta
-    cfg = TrainConfig(recipe="clock", beta=1.0, beta_target=0.05, beta_rate=0.1)
-    assert adapt_beta(cfg, 1.0, 0.05) == pytest.approx(1.0)  # on target: unchanged
-    assert adapt_beta(cfg, 1.0, 0.15) == pytest.approx(np.exp(0.2))  # 3x the target: log beta += 0.1 * 2
-    assert adapt_beta(cfg, 1.0, 0.0) == pytest.approx(np.exp(-0.1))  # no error: log beta -= rate
-    assert adapt_beta(cfg, 3.9, 10.0) == 4.0 and adapt_beta(cfg, 0.26, 0.0) == 0.25  # [beta / 4, 4 beta]
-    assert adapt_beta(cfg, 1.3, float("nan")) == 1.3
-    with pytest.raises(CpgbenchError, match="needs the clock recipe"):
-        TrainConfig(recipe="warmup-floor", beta_target=0.05)
-    with pytest.raises(CpgbenchError, match="beta target must be >= 0"):
-        TrainConfig(recipe="clock", beta_target=-1.0)
-    with pytest.raises(CpgbenchError, match="beta rate"):
-        TrainConfig(recipe="clock", beta_target=0.05, beta_rate=0.0)
+def test_ppo_update_takes_one_clipped_step_on_the_loss_by_hand():
+    """One minibatch, one epoch, SGD with rate 1: the update's logged losses are :func:`ppo_losses` at the
+    parameters before the step, and the step is minus the gradient of pg + vf_coef * v - ent_coef * H, scaled
+    to max_grad_norm."""
+    from learned.ppo import Rollout, ppo_losses, ppo_update
+
+    cfg = TrainConfig(variant="mlp", num_envs=1, n_steps=6, minibatches=1, epochs=1, timesteps=6, vf_coef=0.5,
+                      ent_coef=0.01, max_grad_norm=1e-3)
+    torch.manual_seed(0)
+    agent = build_agent(cfg)
+    rng = np.random.default_rng(0)
+    T, d, k = 6, 28, 8
+    obs = rng.normal(size=(T, 1, d))
+    actions = rng.normal(size=(T, 1, k))
+    with torch.no_grad():
+        dist = agent.dist(torch.as_tensor(obs[:, 0], dtype=torch.float32), torch.zeros(T, 1))[0]
+        old_logp = dist.log_prob(torch.as_tensor(actions[:, 0], dtype=torch.float32)).sum(-1).numpy()
+    old_logp = old_logp + rng.uniform(-0.5, 0.5, size=T)  # ratios on both sides of the clip range
+    ro = Rollout(obs, np.zeros_like(obs), np.ones((T, 1)), np.full((T, 1, 1), 10.0), actions, old_logp[:, None],
+                 np.zeros((T, 1)), rng.normal(size=(T, 1)), rng.normal(size=(T, 1)))
+    b = ro.flat()
+    before = [p.detach().clone() for p in agent.parameters()]
+    dist = agent.dist(b["obs"], b["omega"])[0]
+    pg, v, _ = ppo_losses(dist.log_prob(b["actions"]).sum(-1), b["logp"], b["advantages"],
+                          agent.value(b["obs"], b["omega"]), b["returns"], cfg.clip)
+    loss = pg + cfg.vf_coef * v - cfg.ent_coef * dist.entropy().sum(-1).mean()
+    grads = torch.autograd.grad(loss, list(agent.parameters()))
+    norm = torch.sqrt(sum((g**2).sum() for g in grads))
+    assert norm > cfg.max_grad_norm  # the clip binds
+    opt = torch.optim.SGD(agent.parameters(), lr=1.0)
+    applied = []  # the gradient the optimizer steps on, after the clip
+    opt.register_step_pre_hook(lambda *_: applied.append([p.grad.clone() for p in agent.parameters()]))
+    stats = ppo_update(agent, opt, ro, cfg, torch.Generator().manual_seed(0))
+    assert stats["policy_loss"] == pytest.approx(float(pg.detach()), rel=1e-5)
+    assert stats["value_loss"] == pytest.approx(float(v.detach()), rel=1e-5)
+    assert len(applied) == 1
+    scale = cfg.max_grad_norm / (float(norm) + 1e-6)
+    for p0, p, g, got in zip(before, agent.parameters(), grads, applied[0]):
+        torch.testing.assert_close(got, scale * g, rtol=1e-4, atol=1e-10)
+        torch.testing.assert_close(p.detach(), p0 - got)  # SGD at rate 1: minus that gradient
 
 
-@pytest.mark.slow
-def test_adaptive_beta_is_logged_used_checkpointed_and_resumed(tmp_path):
-    import csv
-    from dataclasses import replace
+def test_observation_and_reward_normalizers_match_numpy_over_the_same_batches():
+    from learned.normalize import Normalizer
 
-    from learned.trainer import adapt_beta
-    # no ramp, so beta adapts from the first update
-    cfg = TrainConfig(variant="cvae", recipe="clock", oscillator="angular", beta=1.0, beta_target=0.05,
-                      beta_rate=0.02, warmup_start=0.0, warmup_end=0.0, timesteps=4 * 128, **TINY)
-    train(cfg, str(tmp_path / "full"), progress=False)
-    with open(tmp_path / "full" / "progress.csv") as f:
-        rows = list(csv.DictReader(f))
-    betas = [float(r["beta"]) for r in rows]
-    errors = [float(r["tracking_error"]) for r in rows]
-    intr = [float(r["intrinsic"]) for r in rows]
-    assert betas[0] == 1.0 and all(e > 0 for e in errors)
-    # each update's beta is the previous one adapted to that rollout's error
-    assert betas[1:] == pytest.approx([adapt_beta(cfg, b, e) for b, e in zip(betas, errors)][:-1], rel=1e-9)
-    assert len(set(betas)) == len(betas)
-    # the intrinsic reward paid is -beta * error (no ramp): the adapted beta is the one used
-    assert intr == pytest.approx([-b * e for b, e in zip(betas, errors)], rel=1e-6)
-    ck = torch.load(tmp_path / "full" / "checkpoint.pt", weights_only=True)
-    assert ck["beta"] == pytest.approx(adapt_beta(cfg, betas[-1], errors[-1])) and ck["config"]["beta_target"] == 0.05
-    # a zoo copy keeps the adapted beta (provenance) and drops what only resuming needs
-    from learned.checkpoint import export_checkpoint
-    shipped = export_checkpoint(str(tmp_path / "full" / "checkpoint.pt"), str(tmp_path / "ship.pt"))
-    assert shipped["beta"] == ck["beta"] and "optimizer" not in shipped
-    assert torch.load(tmp_path / "ship.pt", weights_only=True)["beta"] == ck["beta"]
-    # stopped after 2 updates and resumed: the same betas
-    train(replace(cfg, timesteps=2 * 128), str(tmp_path / "half"), progress=False)
-    train(cfg, str(tmp_path / "half"), resume=True, progress=False)
-    with open(tmp_path / "half" / "progress.csv") as f:
-        assert [float(r["beta"]) for r in csv.DictReader(f)] == pytest.approx(betas)
+    rng = np.random.default_rng(1)
+    norm = Normalizer(3, 2, gamma=0.9)
+    batches = [rng.normal(loc=[1.0, -2.0, 5.0], scale=[1.0, 0.5, 3.0], size=(n, 3)) for n in (5, 9, 1, 30)]
+    for x in batches:
+        norm.obs(x, update=True)
+    seen = np.concatenate(batches)
+    np.testing.assert_allclose(norm.obs_rms.mean, seen.mean(0), rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(norm.obs_rms.var, seen.var(0), rtol=1e-4)
+    o = rng.normal(size=(4, 3)) * 100
+    want = np.clip((o - seen.mean(0)) / np.sqrt(seen.var(0) + 1e-8), -10, 10)
+    np.testing.assert_allclose(norm.obs(o), want, rtol=1e-4, atol=1e-4)
+    assert norm.obs_rms.count == pytest.approx(len(seen) + 1e-4)  # normalizing without update leaves it
+    # rewards: divided by the std of the discounted return, which restarts where an episode ended
+    rewards = rng.normal(size=(20, 2)) + 1.0
+    dones = np.zeros((20, 2), bool)
+    dones[7, 0] = dones[12, 1] = True
+    ret, returns, out = np.zeros(2), [], []
+    for r, dn in zip(rewards, dones):
+        ret = 0.9 * ret + r
+        returns.append(ret.copy())
+        out.append(norm.reward(r, dn))
+        ret[dn] = 0.0
+    returns = np.concatenate(returns)
+    np.testing.assert_allclose(norm.ret_rms.var, returns.var(), rtol=1e-3)
+    np.testing.assert_allclose(out[-1], np.clip(rewards[-1] / np.sqrt(returns.var() + 1e-8), -10, 10), rtol=1e-3)
 
 
-@pytest.mark.slow
-def test_annealed_learning_rate_reaches_the_optimizer_and_the_log(tmp_path):
-    import csv
-    cfg = TrainConfig(variant="cvae", timesteps=4 * 128, anneal_lr=True, lr=2e-4, **TINY)
-    train(cfg, str(tmp_path), progress=False)
-    with open(tmp_path / "progress.csv") as f:
-        logged = [float(r["lr"]) for r in csv.DictReader(f)]
-    assert logged == pytest.approx([2e-4, 1.5e-4, 1e-4, 5e-5])
-    ckpt = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
-    assert ckpt["optimizer"]["param_groups"][0]["lr"] == pytest.approx(5e-5)
-    assert ckpt["config"]["anneal_lr"] is True
+# ---------------------------------------------------------------------------------------------- shipped zoo
+LEARNED_ENTRIES = sorted(os.path.dirname(p) for p in glob.glob(os.path.join(ROOT, "zoo", "*", "config.json")))
 
 
+@pytest.mark.parametrize("entry", LEARNED_ENTRIES, ids=[os.path.basename(p) for p in LEARNED_ENTRIES])
+def test_each_shipped_learned_checkpoint_loads_safely_in_the_current_format(entry, monkeypatch):
+    import learned.checkpoint as lc
+
+    path = os.path.join(entry, "checkpoint.pt")
+    calls = []
+    real = torch.load
+    monkeypatch.setattr(lc.torch, "load", lambda *a, **k: (calls.append(k), real(*a, **k))[1])
+    ck = load_checkpoint(path)
+    assert calls and all(k.get("weights_only") is True for k in calls)
+    monkeypatch.undo()
+    raw = torch.load(path, weights_only=True)
+    assert raw["config"]["version"] == CONFIG_VERSION and "optimizer" not in raw
+    assert TrainConfig.from_dict(raw["config"]) == ck["config_obj"]
+    assert json.load(open(os.path.join(entry, "config.json"))) == json.loads(json.dumps(raw["config"]))
+    assert not os.path.isabs(raw["exported_from"])
+    for name in ("checkpoint.pt", "config.json", "provenance.json"):
+        data = open(os.path.join(entry, name), "rb").read()
+        for prefix in (b"/work", b"/root", b"/tmp", b"/home"):
+            assert prefix not in data, (name, prefix)
+    build_agent(ck["config_obj"]).load_state_dict(ck["model"])  # strict: every weight has its place
+
+
+# ---------------------------------------------------------------------------------------------- training
 @pytest.mark.slow
 def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluates(tmp_path):
     cfg = TrainConfig(variant="cvae", timesteps=4 * 128, **TINY)
@@ -228,7 +347,6 @@ def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluat
     train(cfg, str(full), progress=False, keep_every=2)
     # the same run, stopped after 2 updates (one checkpoint) and resumed
     half = tmp_path / "half"
-    from dataclasses import replace
     train(replace(cfg, timesteps=2 * 128), str(half), progress=False)
     train(cfg, str(half), resume=True, progress=False)
     a = torch.load(full / "checkpoint.pt", weights_only=True)
@@ -236,6 +354,7 @@ def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluat
     for k in a["model"]:
         torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
     assert a["timesteps"] == b["timesteps"] == 512
+    assert b["config_changes"] == [{"timesteps": 256, "field": "timesteps", "from": 256, "to": 512}]
     # --keep-every 2: a copy of the checkpoint at updates 2 and 4, the last one equal to checkpoint.pt
     kept = sorted(os.listdir(full / "checkpoints"))
     assert kept == ["step-000000256.pt", "step-000000512.pt"]
@@ -247,6 +366,8 @@ def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluat
     assert not (half / "checkpoints").exists()  # off by default
     with pytest.raises(CpgbenchError, match="multiple of --checkpoint-every"):
         train(cfg, str(tmp_path / "bad"), progress=False, keep_every=3)
+    with pytest.raises(CpgbenchError, match=r"different settings \(lr\)"):
+        train(replace(cfg, lr=1e-3), str(half), resume=True, progress=False)
     # the resumed log is the uninterrupted one, rows written before the resume included (ints stay ints)
     timing = {"wall_s", "env_steps_per_s", "collect_s", "update_s"}
     ra, rb = (list(csv.DictReader(open(d / "progress.csv"))) for d in (full, half))
@@ -257,6 +378,11 @@ def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluat
     pa, pb = a["provenance"], b["provenance"]
     assert pa["git_commits"] == [pa["git_commit"]] and pb["git_commits"] == [pb["git_commit"]]
     assert (full / "progress.csv").exists() and (full / "curve.png").exists()
+    # a zoo copy drops what only resuming needs and names its source relative to the repository
+    from learned.checkpoint import export_checkpoint
+    shipped = export_checkpoint(str(full / "checkpoint.pt"), str(tmp_path / "ship.pt"))
+    assert "optimizer" not in shipped and "torch_rng" not in shipped and not os.path.isabs(shipped["exported_from"])
+    assert str(tmp_path).encode() not in open(tmp_path / "ship.pt", "rb").read()
     ctrl = LearnedController(str(full / "checkpoint.pt"))
     recs = evaluate(ctrl, [10.0, 17.5], seeds=[0], steps=50)
     assert len(recs) == 2 and all(np.isfinite(r["total_return"]) for r in recs)
@@ -282,15 +408,14 @@ def test_multiseed_training_summarizes_across_seeds(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("policy_input", ["state", "phase", "obs", "obs-clock"])
-def test_clock_recipe_trains_and_its_controller_keeps_a_clock(tmp_path, policy_input):
+def test_clock_recipe_trains_and_its_controller_keeps_a_clock(tmp_path):
     from learned.clock import advance, project_to_cycle
 
     c = project_to_cycle(np.array([[3.0, 4.0, 0.0, 0.0]]), 2.4)
     np.testing.assert_allclose(c, [[1.44, 1.92, 2.4, 0.0]])
-    c2 = advance(c, np.array([25.0]), 0.0165, "angular", 2.4)
+    c2 = advance(c, np.array([25.0]), CONTROL_DT, "angular", 2.4)
     assert np.hypot(c2[0, 0], c2[0, 1]) == pytest.approx(2.4, rel=0.01)
-    cfg = TrainConfig(variant="cvae", recipe="clock", beta=1.0, timesteps=256, policy_input=policy_input, **TINY)
+    cfg = TrainConfig(variant="cvae", recipe="clock", beta=1.0, timesteps=256, **TINY)
     train(cfg, str(tmp_path), progress=False)
     ctrl = LearnedController(str(tmp_path / "checkpoint.pt"))
     rec = evaluate(ctrl, [20.0], seeds=[0], steps=40)[0]
@@ -303,10 +428,8 @@ def test_clock_recipe_trains_and_its_controller_keeps_a_clock(tmp_path, policy_i
         o = torch.as_tensor(ctrl.norm.obs(obs[None]), dtype=torch.float32)
         mu, _ = ctrl.agent.encode(o, torch.tensor([[20.0]]))
         c0 = project_to_cycle(mu.numpy().astype(float), 2.4)
-        c1 = torch.as_tensor(advance(c0, np.array([20.0]), 0.0165, cfg.oscillator, 2.4), dtype=torch.float32)
-        first = {"state": [mu], "phase": [mu - torch.as_tensor(c0, dtype=torch.float32)], "obs": [o, mu],
-                 "obs-clock": [o]}
-        want = ctrl.agent.policy(torch.cat(first[policy_input] + [c1], -1))[0].numpy()
+        c1 = torch.as_tensor(advance(c0, np.array([20.0]), CONTROL_DT, cfg.oscillator, 2.4), dtype=torch.float32)
+        want = ctrl.agent.policy(torch.cat([mu, c1], -1))[0].numpy()
     np.testing.assert_allclose(act, np.clip(want, -1, 1), rtol=1e-5, atol=1e-6)
 
 
@@ -324,67 +447,27 @@ def _short_episodes_rollout(cfg: TrainConfig, out: str):
     return tr, ro
 
 
-@pytest.mark.parametrize("recipe", ["thesis", "clock", "clock-phase", "clock-obs", "clock-obs-clock"])
+@pytest.mark.parametrize("recipe", ["thesis", "clock", "clock-fixed"])
 def test_collect_reuses_encodings_exactly_across_episode_ends(tmp_path, recipe):
     """The rollout encodes each observation once and reuses it; every stored log-prob must equal the one
     recomputed from scratch (encode o_t at its own omega), including the first step of each new episode,
     where the observation and omega change (a short time limit forces several ends per rollout)."""
     from learned.clock import project_to_cycle
 
-    recipe, _, inp = recipe.partition("-")
+    recipe, _, fixed = recipe.partition("-")
     cfg = TrainConfig(variant="cvae", recipe=recipe, beta=1.0, timesteps=270, oscillator="angular",
-                      num_envs=3, n_steps=90, minibatches=2, epochs=1, workers=0, policy_input=inp or "state")
+                      num_envs=3, n_steps=90, minibatches=2, epochs=1, workers=0,
+                      policy_omega_fixed=25.0 if fixed else 0.0)
     tr, ro = _short_episodes_rollout(cfg, str(tmp_path))
     b = ro.flat()
     with torch.no_grad():
-        cn, c = (b["clock_next"], b["clock"]) if recipe == "clock" else (None, None)
-        dist, mu = tr.agent.dist(b["obs"], b["omega"], cn, c)
+        dist, mu = tr.agent.dist(b["obs"], b["omega"], b["clock_next"] if recipe == "clock" else None)
         logp = dist.log_prob(b["actions"]).sum(-1)
     torch.testing.assert_close(logp, b["logp"], rtol=1e-5, atol=1e-5)
     if recipe == "clock":  # every episode's clock starts on the cycle at its first encoding's phase
         for t in (25, 50, 75):
             np.testing.assert_allclose(ro.clock[t], project_to_cycle(mu.view(90, 3, -1)[t].numpy().astype(float),
                                                                      cfg.r0), rtol=1e-5, atol=1e-5)
-
-
-@pytest.mark.slow
-def test_policy_omega_jitter_conditions_only_the_policys_encoding(tmp_path):
-    """With a policy omega jitter the policy is given q(s | o_t, omega + u), u drawn once per episode within
-    [-J, J]; the stored log-probs are those of that input (not of the episode's omega), the episode's omegas are
-    those drawn without a jitter, and the PPO update runs on it."""
-    from learned.ppo import ppo_update
-
-    def rollout(jitter, sub):
-        cfg = TrainConfig(variant="cvae", recipe="clock", beta=1.0, timesteps=270, oscillator="thesis", num_envs=3,
-                          n_steps=90, minibatches=2, epochs=1, workers=0, policy_omega_jitter=jitter)
-        return _short_episodes_rollout(cfg, str(tmp_path / sub))
-
-    tr, ro = rollout(7.5, "j")
-    _, plain = rollout(0.0, "p")
-    np.testing.assert_array_equal(ro.omega, plain.omega)
-    assert plain.policy_omega is None
-    u = (ro.policy_omega - ro.omega)[..., 0]
-    assert np.all(np.abs(u) <= 7.5) and np.ptp(u[:25], axis=0).max() < 1e-5  # one draw per episode ...
-    assert np.abs(u[25:50] - u[:25].mean(0)).min() > 1e-6  # ... and a fresh one at the next
-    b = ro.flat()
-    with torch.no_grad():
-        mu_pi = tr.agent.encode(b["obs"], b["policy_omega"])[0]
-        mu = tr.agent.encode(b["obs"], b["omega"])[0]
-        for m, same in ((mu_pi, True), (mu, False)):
-            logp = tr.agent.dist_from_mu(b["obs"], m, b["omega"], b["clock_next"], b["clock"]).log_prob(
-                b["actions"]).sum(-1)
-            assert torch.allclose(logp, b["logp"], rtol=1e-5, atol=1e-5) == same
-    seen, encode = [], tr.agent.encode  # the update encodes at the jittered omegas too
-    tr.agent.encode = lambda o, w: (seen.append(w.clone()), encode(o, w))[1]
-    stats = ppo_update(tr.agent, tr.opt, ro, tr.cfg, tr.gen)
-    assert np.isfinite(stats["policy_loss"])
-    jittered = [w for w in seen if not torch.isin(w, b["omega"].unique()).all()]
-    assert len(jittered) == tr.cfg.minibatches and torch.isin(torch.cat(jittered), b["policy_omega"]).all()
-    for bad in (dict(variant="vae"), dict(policy_input="obs-clock"), dict(recipe="warmup-floor")):
-        with pytest.raises(CpgbenchError, match="policy omega jitter needs the CVAE"):
-            TrainConfig(**{"variant": "cvae", "recipe": "clock", "policy_omega_jitter": 5.0, **bad})
-    with pytest.raises(CpgbenchError, match="must lie in"):
-        TrainConfig(variant="cvae", recipe="clock", policy_omega_jitter=-1.0)
 
 
 @pytest.mark.slow
@@ -398,14 +481,13 @@ def test_fixed_policy_omega_conditions_the_policys_encoding_everywhere(tmp_path)
     cfg = TrainConfig(variant="cvae", recipe="clock", beta=1.0, timesteps=270, oscillator="thesis", num_envs=3,
                       n_steps=90, minibatches=2, epochs=1, workers=0, policy_omega_fixed=25.0)
     tr, ro = _short_episodes_rollout(cfg, str(tmp_path))
-    assert np.all(ro.policy_omega == 25.0) and 10.0 in ro.omega and 25.0 in ro.omega
+    assert 10.0 in ro.omega and 25.0 in ro.omega
     b = ro.flat()
     with torch.no_grad():
-        at_w = tr.agent.encode(b["obs"], b["policy_omega"])[0]
+        at_w = tr.agent.encode(b["obs"], torch.full_like(b["omega"], 25.0))[0]
         own = tr.agent.encode(b["obs"], b["omega"])[0]
         for m, same in ((at_w, True), (own, False)):
-            logp = tr.agent.dist_from_mu(b["obs"], m, b["omega"], b["clock_next"], b["clock"]).log_prob(
-                b["actions"]).sum(-1)
+            logp = tr.agent.dist_from_mu(b["obs"], m, b["omega"], b["clock_next"]).log_prob(b["actions"]).sum(-1)
             assert torch.allclose(logp, b["logp"], rtol=1e-5, atol=1e-5) == same
     seen, encode = [], tr.agent.encode
     tr.agent.encode = lambda o, w: (seen.append(w.clone()), encode(o, w))[1]
@@ -421,38 +503,75 @@ def test_fixed_policy_omega_conditions_the_policys_encoding_everywhere(tmp_path)
         o = torch.as_tensor(ctrl.norm.obs(obs[None]), dtype=torch.float32)
         s10 = ctrl.agent.encode(o, torch.tensor([[10.0]]))[0]
         s25 = ctrl.agent.encode(o, torch.tensor([[25.0]]))[0]
-        c = torch.as_tensor(project_to_cycle(s10.numpy().astype(float), cfg.r0), dtype=torch.float32)
         cn = torch.as_tensor(ctrl.clock, dtype=torch.float32)
-        want = ctrl.agent.policy(ctrl.agent.input_from_mu(o, s25, torch.tensor([[10.0]]), cn, c))[0]
+        want = ctrl.agent.policy(torch.cat([s25, cn], -1))[0]
     np.testing.assert_allclose(a, np.clip(want.numpy(), -1, 1), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(ctrl.last_state, s10[0].numpy(), rtol=1e-6)
+    assert project_to_cycle(s10.numpy().astype(float), cfg.r0).shape == ctrl.clock.shape
     with pytest.raises(CpgbenchError, match="fixed omega"):
         ctrl.condition_encoder_on(10.0)
-    for bad in (dict(variant="vae"), dict(policy_input="obs-clock"), dict(policy_omega_jitter=5.0)):
-        with pytest.raises(CpgbenchError, match="fixed policy omega|not both"):
+    for bad in (dict(variant="vae"), dict(recipe="thesis")):
+        with pytest.raises(CpgbenchError, match="fixed policy omega needs"):
             TrainConfig(**{"variant": "cvae", "recipe": "clock", "policy_omega_fixed": 25.0, **bad})
     with pytest.raises(CpgbenchError, match="fixed policy omega must be"):
         TrainConfig(variant="cvae", recipe="clock", policy_omega_fixed=-1.0)
 
 
-def test_phase_policy_input_hides_the_clock_speed():
-    """policy_input="phase" feeds (s_t - c_t, c_{t+1}): for the same encoded deviation and the same next clock
-    phase, two omegas give the same input (the state input (s_t, c_{t+1}) tells them apart)."""
-    from learned.checkpoint import build_agent
-    from learned.clock import advance
+# Tiny runs' final weights (sha256 of the state dict, first 16 hex digits), recorded with the code before the
+# trainer was reorganized (commit 75155b6): the kept recipes and presets train bit for bit as they did.  Float
+# results depend on the torch build, so the check runs only on the one they were recorded with.
+RECORDED_TORCH = "2.13.0+cpu"
+RECORDED_WEIGHTS = {"thesis": "b6526c50ce479800", "clock-fixed": "1084be3fcb8b5784", "clock-gain": "0b9e2232c11f0dfb"}
 
-    obs = torch.zeros(2, 28)
-    w = torch.tensor([[10.0], [25.0]])
-    nxt = np.tile(np.array([2.4, 0.0] * 14), (2, 1))
-    clock = np.stack([advance(nxt[i:i + 1], np.array([-float(w[i])]), 0.0165, "angular", 2.4)[0] for i in range(2)])
-    dev = 0.1 * torch.ones(2, 28)
-    for inp, same in (("phase", True), ("state", False)):
-        cfg = TrainConfig(variant="cvae", recipe="clock", oscillator="angular", beta=1.0, policy_input=inp)
-        agent = build_agent(cfg)
-        c, cn = torch.as_tensor(clock, dtype=torch.float32), torch.as_tensor(nxt, dtype=torch.float32)
-        x = agent.input_from_mu(obs, c + dev, w, cn, c)
-        assert torch.allclose(x[0], x[1], atol=1e-5) == same
-    with pytest.raises(CpgbenchError, match="policy input 'phase' needs the clock recipe"):
-        TrainConfig(variant="cvae", recipe="thesis", policy_input="phase")
-    with pytest.raises(CpgbenchError, match="policy input 'obs' needs the clock recipe and a representation"):
-        TrainConfig(variant="cvae", recipe="warmup-floor", policy_input="obs")
+
+@pytest.mark.slow
+@pytest.mark.skipif(torch.__version__ != RECORDED_TORCH, reason=f"weights recorded with torch {RECORDED_TORCH}")
+@pytest.mark.parametrize("recipe", sorted(RECORDED_WEIGHTS))
+def test_tiny_runs_train_the_recorded_weights(tmp_path, recipe):
+    import hashlib
+
+    cfg = table_defaults("AntBulletEnv-v0", "cvae", recipe, **TINY, timesteps=4 * 128)
+    train(cfg, str(tmp_path), progress=False)
+    h = hashlib.sha256()
+    for k, v in torch.load(tmp_path / "checkpoint.pt", weights_only=True)["model"].items():
+        h.update(k.encode())
+        h.update(v.contiguous().numpy().tobytes())
+    assert h.hexdigest()[:16] == RECORDED_WEIGHTS[recipe]
+
+
+def test_train_learned_flags_have_help_with_defaults_and_reach_every_ppo_setting():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("train_learned", os.path.join(ROOT, "scripts", "train_learned.py"))
+    tl = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tl)
+    ap = tl.build_parser()
+    actions = [a for a in ap._actions if a.dest != "help"]
+    assert all(a.help for a in actions)
+    text = ap.format_help().lower()
+    assert "session" not in text and "issue" not in text
+    flags = {a.dest for a in actions}
+    table_4_1 = {"minibatches", "epochs", "clip", "gae_lambda", "gamma", "vf_coef", "ent_coef", "max_grad_norm",
+                 "hidden", "value_hidden", "r0", "lr", "num_envs", "n_steps"}
+    assert table_4_1 <= flags
+    assert "(default: 0.95)" in " ".join(ap.format_help().split())  # --gae-lambda
+    cfg = tl.config_from_args(ap.parse_args(["--recipe", "clock-gain", "--gae-lambda", "0.9", "--hidden", "64",
+                                             "--clock-decode", "0.5", "--seed", "3"]))
+    assert cfg == table_defaults("AntBulletEnv-v0", "cvae", "clock-gain", gae_lambda=0.9, hidden=64, seed=3,
+                                 clock_decode=ClockDecodeConfig(coef=0.5))
+    assert tl.config_from_args(ap.parse_args([])) == table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed")
+
+
+def test_a_fresh_run_never_replaces_another(tmp_path):
+    """Without --resume a non-empty output folder is a one-line error, and nothing in it changes."""
+    from learned.trainer import check_fresh_out
+
+    check_fresh_out(str(tmp_path / "new"), resume=False)  # a new folder is fine
+    check_fresh_out(str(tmp_path), resume=False)  # so is an empty one
+    (tmp_path / "checkpoint.pt").write_bytes(b"another run")
+    with pytest.raises(CpgbenchError, match="holds a run already: continue it with --resume"):
+        check_fresh_out(str(tmp_path), resume=False)
+    check_fresh_out(str(tmp_path), resume=True)
+    assert (tmp_path / "checkpoint.pt").read_bytes() == b"another run"
+    with pytest.raises(CpgbenchError, match="is a file"):
+        check_fresh_out(str(tmp_path / "checkpoint.pt"), resume=True)

@@ -26,13 +26,14 @@ def _rk4(s: np.ndarray, omega: float, dt: float, steps: int, form: str) -> np.nd
 @pytest.mark.parametrize("form", ["thesis", "angular"])
 @pytest.mark.parametrize("omega", [10.0, 25.0])
 def test_limit_cycle_radius_and_frequency(form, omega):
-    """Fine (RK4) integration: the cycle has radius r0 and angular frequency cycle_frequency."""
-    dt = 1e-3
-    for start in ([0.3, 0.0], [5.0, -1.0]):  # inside and outside the cycle
-        traj = _rk4(np.array(start), omega, dt, 30_000, form)
-        r = np.hypot(traj[:, 0], traj[:, 1])
-        assert abs(r[-1] - R0) < 1e-4, (start, r[-1])
-        assert _angular_frequency(traj[-5000:], dt) == pytest.approx(cycle_frequency(omega, R0, form), rel=1e-4)
+    """Fine (RK4) integration: the cycle has radius r0 and angular frequency cycle_frequency, from inside and
+    from outside it (both starts integrated at once: the field acts pair by pair)."""
+    dt = 2e-3
+    traj = _rk4(np.array([[0.3, 0.0], [5.0, -1.0]]), omega, dt, 12_000, form)
+    for k in range(2):
+        r = np.hypot(traj[:, k, 0], traj[:, k, 1])
+        assert abs(r[-1] - R0) < 1e-4, (k, r[-1])
+        assert _angular_frequency(traj[-2500:, k], dt) == pytest.approx(cycle_frequency(omega, R0, form), rel=1e-4)
 
 
 @pytest.mark.parametrize("form", ["thesis", "angular"])

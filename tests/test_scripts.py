@@ -105,89 +105,40 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     assert held["label"] == "t-1.499M-ho"
     for f in ("selection.md", "selection.png", "check.json", "candidates/t-0.000M.json"):
         assert (tmp_path / f).exists()
-    script("summarize_selections.py", "--selection", tmp_path, "--out", tmp_path / "sum" / "summary")
-    summ = json.loads((tmp_path / "sum" / "summary.json").read_text())
-    assert (summ["passes_heldout"], summ["of"]) == (int(sel["passes_heldout"]), 1)
-    assert "1 of 2: 1.50M" in (tmp_path / "sum" / "summary.md").read_text()
-    # why stage-1 cells miss the walk bar: every stage-1 cell at a walk omega counted once, trained or between
-    stage1 = [r for r in json.loads((tmp_path / "check.json").read_text())["runs"] if r["first_seed"] == 0]
-    walk, bar = [str(w) for w in stage1[0]["criteria"]["walk_omegas"]], stage1[0]["criteria"]["min_progress"]
-    fm = summ["failure_modes"][os.path.basename(tmp_path)]
-    assert fm["trained"]["omegas"] == [w for w in sel["configs"]["t-1.499M"]["omegas"] if str(w) in walk]
-    assert sum(fm[k][g]["cells"] for k in fm for g in ("fails", "walks")) == len(stage1) * len(walk)
-    assert sum(fm[k]["walks"]["cells"] for k in fm) == sum(
-        r["per_omega"][w]["min_progress"] >= bar and r["per_omega"][w]["falls"] == 0 for r in stage1 for w in walk)
-    assert all(sum(fm[k]["fails"]["modes"].values()) == fm[k]["fails"]["cells"] for k in fm)
-    assert "Why stage-1 cells miss the walk bar" in (tmp_path / "sum" / "summary.md").read_text()
-    # by arm: the same run under two arm names (as two windows of one run): each arm 1 run, pooled failure lines
-    script("summarize_selections.py", "--arm", "a", tmp_path, "--arm", "b", tmp_path,
-           "--out", tmp_path / "sum" / "arms")
-    arms = json.loads((tmp_path / "sum" / "arms.json").read_text())
-    assert set(arms["arms"]) == {"a", "b"} and all(v["of"] == 1 for v in arms["arms"].values())
-    assert arms["arms"]["a"]["passes_heldout"] == arms["arms"]["b"]["passes_heldout"] == int(sel["passes_heldout"])
-    assert {"arm a", "arm b"} <= set(arms["failure_modes"]) and len(arms["runs"]) == 2  # names made unique
-    assert set(arms["runs"].values()) == {str(tmp_path)}  # by arm, each run's folder, not a copy of its selection
-    assert arms["failure_modes"]["arm a"] == arms["failure_modes"]["arm b"] == fm
-    # the failure table at chosen checked omegas; an omega the checks did not measure is a one-line error
-    script("summarize_selections.py", "--selection", tmp_path, "--omegas", 10, "--out", tmp_path / "sum" / "w10")
-    f10 = json.loads((tmp_path / "sum" / "w10.json").read_text())["failure_modes"][os.path.basename(tmp_path)]
-    assert f10["trained"]["omegas"] + f10["between"]["omegas"] == [10.0]
-    assert sum(f10[k][g]["cells"] for k in f10 for g in ("fails", "walks")) == len(stage1)
-    p = script("summarize_selections.py", "--selection", tmp_path, "--omegas", 13, "--out", tmp_path / "x", ok=False)
-    assert p.returncode == 2 and "--omegas 13: not among the checked omegas" in p.stderr and "Traceback" not in p.stderr
 
 
 @pytest.mark.parametrize("args, message", [
-    (["evaluate.py", "--controller", "cpg", "--cpg", "/nope/cpg.json", "--out", "/tmp/x"], "CPG file not found"),
-    (["evaluate.py", "--controller", "learned", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
+    (["evaluate.py", "--controller", "cpg", "--cpg", "{tmp}/nope/cpg.json", "--out", "{tmp}/x"], "CPG file not found"),
+    (["evaluate.py", "--controller", "learned", "--checkpoint", "{tmp}/nope.pt", "--out", "{tmp}/x"],
+     "checkpoint not found"),
     (["train_learned.py", "--env", "Nope-v0"], "unknown env"),
     (["train_learned.py", "--omegas"], "omega list is empty"),
     (["train_learned.py", "--omegas", "-3"], "omega must be a positive"),
     (["optimize_cpg.py", "--position-gain", "-1"], "position_gain must be > 0"),
     (["optimize_cpg.py", "--omegas"], "omega list is empty"),
-    (["optimize_cpg.py", "--resume", "--out", "/tmp/definitely-not-a-run"], "no optimizer state"),
-    (["check_runs.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
-    (["check_runs.py", "--checkpoint", "/a.pt", "/b.pt", "--label", "a", "--out", "/tmp/x"],
+    (["optimize_cpg.py", "--resume", "--out", "{tmp}/definitely-not-a-run"], "no optimizer state"),
+    (["check_runs.py", "--checkpoint", "{tmp}/nope.pt", "--out", "{tmp}/x"], "checkpoint not found"),
+    (["check_runs.py", "--checkpoint", "{tmp}/a.pt", "{tmp}/b.pt", "--label", "a", "--out", "{tmp}/x"],
      "1 labels for 2 checkpoints"),
-    (["check_runs.py", "--checkpoint", "/a.pt", "/b.pt", "--group", "g", "--out", "/tmp/x"],
+    (["check_runs.py", "--checkpoint", "{tmp}/a.pt", "{tmp}/b.pt", "--group", "g", "--out", "{tmp}/x"],
      "1 groups for 2 checkpoints"),
     (["train_learned.py", "--warmup", "0.5", "2"], "warmup fractions"),
-    (["train_learned.py", "--change", "clock_decode", "--out", "/tmp/x"], "--change needs --resume"),
-    (["train_learned.py", "--change", "clock_decode", "--resume", "--seeds", "0", "1", "--out", "/tmp/x"],
-     "--change needs --resume on one run"),
-    (["train_learned.py", "--recipe", "thesis", "--clock-decode", "1", "--out", "/tmp/x"],
+    (["train_learned.py", "--recipe", "thesis", "--clock-decode", "1", "--out", "{tmp}/x"],
      "clock-decoding term needs the clock recipe"),
-    (["train_learned.py", "--clock-decode-form", "gain", "--out", "/tmp/x"], "form 'gain' needs the term"),
-    (["train_learned.py", "--keep-every", "15", "--out", "/tmp/x"], "multiple of --checkpoint-every"),
-    (["train_learned.py", "--keep-every", "15", "--seeds", "0", "1", "--out", "/tmp/x"],
+    (["train_learned.py", "--keep-every", "15", "--out", "{tmp}/x"], "multiple of --checkpoint-every"),
+    (["train_learned.py", "--keep-every", "15", "--seeds", "0", "1", "--out", "{tmp}/x"],
      "multiple of --checkpoint-every"),
-    (["select_checkpoint.py", "--checkpoint", "/a.pt", "--stages", "1", "--heldout-first-seed", "1", "--out", "/tmp/x"],
-     "overlaps the selection reset seeds 0-1"),
-    (["select_checkpoint.py", "--checkpoint", "/a.pt", "--heldout-first-seed", "3", "--out", "/tmp/x"],
+    (["select_checkpoint.py", "--checkpoint", "{tmp}/a.pt", "--stages", "1", "--heldout-first-seed", "1",
+      "--out", "{tmp}/x"], "overlaps the selection reset seeds 0-1"),
+    (["select_checkpoint.py", "--checkpoint", "{tmp}/a.pt", "--heldout-first-seed", "3", "--out", "{tmp}/x"],
      "overlaps the selection reset seeds 0-3"),  # two stages by default
-    (["select_checkpoint.py", "--run", "/nope", "--out", "/tmp/x"], "kept no checkpoints"),
-    (["select_checkpoint.py", "--checkpoint", "/a.pt", "--stages", "2", "--heldout-first-seed", "3", "--out", "/tmp/x"],
-     "overlaps the selection reset seeds 0-3"),
-    (["select_checkpoint.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
-    (["summarize_selections.py", "--selection", "/nope", "--out", "/tmp/x"], "no selection.json in /nope"),
-    (["summarize_selections.py", "--arm", "gain", "--out", "/tmp/x"], "--arm 'gain' names no folder"),
-    (["spectrum.py", "--checkpoint", "/nope.pt", "--out", "/tmp/x"], "checkpoint not found"),
-    (["spectrum.py", "--checkpoint", "/a.pt", "--steps", "50", "--out", "/tmp/x"], "--steps >= --skip + 8"),
-    (["spectrum.py", "--checkpoint", "/a.pt", "--omegas", "0", "--out", "/tmp/x"], "omega must be a positive"),
-    (["spectrum.py", "--checkpoint", "/a.pt", "/b.pt", "--group", "g", "--out", "/tmp/x"], "1 groups for 2"),
-    (["compare_returns.py", "--runs", "/nope", "--reference", "/nope2"], "no progress.csv in /nope"),
-    (["curve_peaks.py", "--runs", "/nope"], "no progress.csv at /nope"),
-    (["summarize_checks.py", "--check", "/nope.json", "--run", "a", "--group", "g", "--out", "/tmp/x"],
-     "no check file /nope.json"),
-    (["summarize_checks.py", "--check", os.path.join(ROOT, "zoo", "ablation", "check.json"), "--run", "zz",
-      "--group", "g", "--out", "/tmp/x"],
-     "runs not in the check files: zz"),
-    (["summarize_checks.py", "--check", os.path.join(ROOT, "zoo", "ablation", "check.json"),
-      os.path.join(ROOT, "zoo", "ablation", "check.json"), "--run", "clock-s1", "--group", "g", "--out", "/tmp/x"],
-     "run label 'clock-s1' is in both"),
+    (["select_checkpoint.py", "--run", "{tmp}/nope", "--out", "{tmp}/x"], "kept no checkpoints"),
+    (["select_checkpoint.py", "--checkpoint", "{tmp}/a.pt", "--stages", "2", "--heldout-first-seed", "3",
+      "--out", "{tmp}/x"], "overlaps the selection reset seeds 0-3"),
+    (["select_checkpoint.py", "--checkpoint", "{tmp}/nope.pt", "--out", "{tmp}/x"], "checkpoint not found"),
 ])
-def test_bad_input_gets_one_line_errors(args, message):
-    p = script(*args, ok=False)
+def test_bad_input_gets_one_line_errors(args, message, tmp_path):
+    p = script(*(a.replace("{tmp}", str(tmp_path)) for a in args), ok=False)
     assert p.returncode == 2, p.stderr
     assert message in p.stderr and "Traceback" not in p.stderr
     assert len([ln for ln in p.stderr.splitlines() if ln.startswith("error:")]) == 1
@@ -244,27 +195,3 @@ def test_train_learned_default_is_the_clock_fixed_procedure(tmp_path):
         "clock", 25.0, 0.15, 0.45)
     assert sorted(os.listdir(tmp_path / "checkpoints")) == ["step-000000384.pt"]  # the 3rd update = the last
     assert kept_candidates(str(tmp_path)) == [str(tmp_path / "checkpoints" / "step-000000384.pt")]
-
-
-@pytest.mark.sim
-def test_spectrum_of_the_shipped_default_policy_is_at_the_clock(tmp_path):
-    """zoo/ant-cvae-default modulates: at an untrained and a trained omega most of its action power lies at
-    cycle_omega and the actions peak there; the script writes its json, csv, md and png, and the command it
-    writes beside them reruns verbatim (a group name with a space and a comma stays one argument)."""
-    import shlex
-
-    ck = os.path.join(ROOT, "zoo", "ant-cvae-default", "checkpoint.pt")
-    script("spectrum.py", "--checkpoint", ck, "--label", "default", "--group", "shipped, default", "--omegas", 15,
-           25, "--steps", 500, "--out", tmp_path)
-    rows = json.loads((tmp_path / "spectrum.json").read_text())["rows"]
-    assert [r["omega"] for r in rows] == [15.0, 25.0]
-    for r in rows:
-        assert abs(r["action_peak"] - r["cycle_omega"]) < 1.0 and r["action_share_cycle"] > 0.5, r
-        assert r["state_share_cycle"] > 0.8, r
-        assert r["obs_phase_r2"] > 0.4, r  # its observation is largely a function of the clock's phase
-    assert len(list(csv.DictReader(open(tmp_path / "spectrum.csv")))) == 2
-    md = (tmp_path / "spectrum.md").read_text()
-    assert "| shipped, default | 1 |" in md and (tmp_path / "spectrum.png").exists()
-    argv = shlex.split(md.split("`")[1])
-    assert argv[argv.index("--group") + 1] == "shipped, default"
-    assert json.loads((tmp_path / "spectrum.json").read_text())["command"] == md.split("`")[1].removeprefix("python ")

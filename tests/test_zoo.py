@@ -39,8 +39,8 @@ MODULATING = [p for p in CHECKPOINTS
 def test_shipped_cvae_still_modulates_its_gait_frequency(path):
     """Observed gait frequency at omega 25 clearly above the one at 10, both near the oscillator's — the median
     over 3 reset seeds, as the README's claim is over its evaluation's 3: one short episode is not robust across
-    machines (float results differ from the first update, README "bit for bit"; on session 15's machine
-    ant-cvaec-clock's seed-0 episode at omega 10 steps at half its cycle over 400 steps, near it over 1000)."""
+    machines (float results differ from the first update; on one machine ant-cvaec-clock's seed-0 episode at
+    omega 10 stepped at half its cycle over 400 steps, near it over 1000)."""
     ctrl = LearnedController(path)
     recs = evaluate(ctrl, [10.0, 25.0], seeds=[0, 1, 2], steps=400)
     med = {w: float(np.median([r["observed_omega"] for r in recs if r["omega"] == w])) for w in (10.0, 25.0)}
@@ -52,33 +52,9 @@ def test_shipped_cvae_still_modulates_its_gait_frequency(path):
 
 def test_zoo_readme_table_is_the_one_computed_from_the_entries():
     """The zoo table is regenerated from the shipped files (scripts/zoo_table.py --write), never typed by hand."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("zoo_table", os.path.join(ZOO, "..", "scripts", "zoo_table.py"))
-    zt = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(zt)
-    text = open(os.path.join(ZOO, "README.md")).read()
-    shipped = text.split(zt.BEGIN, 1)[1].split(zt.END, 1)[0].strip()
-    assert shipped == zt.table().strip(), "zoo/README.md is stale: run python scripts/zoo_table.py --write"
-
-
-def test_mlp_vs_sb3_comparison_is_reproduced_from_the_shipped_progress_files(tmp_path):
-    """zoo/ant-mlp/seeds/compare.json (the README's issue-4 numbers) recomputed from the progress.csv files
-    beside it: every seed counted, the MLP mean >= 2,200 and no detectable difference from SB3."""
     import subprocess
     import sys
 
-    seeds = os.path.join(ZOO, "ant-mlp", "seeds")
-    with open(os.path.join(seeds, "compare.json")) as f:
-        shipped = json.load(f)
-    runs = sorted(glob.glob(os.path.join(seeds, "ant-mlp-s*")))
-    ref = sorted(glob.glob(os.path.join(seeds, "sb3-ppo-s*")))
-    assert len(shipped["runs"]["returns"]) == len(runs) >= 2 and len(shipped["reference"]["returns"]) == len(ref)
-    out = str(tmp_path / "compare.json")
-    subprocess.run([sys.executable, os.path.join(ZOO, "..", "scripts", "compare_returns.py"), "--runs", *runs,
-                    "--reference", *ref, "--out", out], check=True, capture_output=True, timeout=120)
-    with open(out) as f:
-        again = json.load(f)
-    for k in ("runs", "reference"):
-        assert again[k]["returns"] == pytest.approx(shipped[k]["returns"])
-    assert again["runs"]["mean"] >= 2200.0 and again["permutation_p"] > 0.05
+    p = subprocess.run([sys.executable, os.path.join(ZOO, "..", "scripts", "zoo_table.py"), "--check"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]

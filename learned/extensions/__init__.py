@@ -1,0 +1,17 @@
+"""Optional terms beside a recipe's own, reached through :class:`learned.extensions.base.Extension`'s hooks."""
+
+from __future__ import annotations
+
+from learned.extensions.base import Extension, Step
+from learned.extensions.clock_decode import ClockDecode, ClockDecodeConfig
+
+# every extension's progress.csv columns, in log order
+COLUMNS = ClockDecode.columns
+
+
+def make_extensions(cfg) -> list[Extension]:
+    """The extensions a training config (:class:`learned.config.TrainConfig`) switches on, in a fixed order."""
+    return [ClockDecode(cfg.clock_decode)] if cfg.clock_decode is not None else []
+
+
+__all__ = ["COLUMNS", "ClockDecode", "ClockDecodeConfig", "Extension", "Step", "make_extensions"]

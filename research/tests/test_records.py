@@ -1,0 +1,251 @@
+"""The numbers the research READMEs quote, re-derived from the stored data; and the stored training
+configurations checked to be the presets they are said to be.  Run on demand: ``python -m pytest research/tests``
+(not part of the product's suite)."""
+
+import glob
+import json
+import os
+
+import pytest
+
+from learned.analysis import row_from_json
+from learned.selection import choose, clopper_pearson, failure_modes, merge_stages
+
+W = (10.0, 15.0, 20.0, 25.0)
+RESEARCH = os.path.join(os.path.dirname(__file__), "..")
+SELECTIONS = ("checkpoint-selection/one-stage-fixed25", "checkpoint-selection/two-stage-fixed25",
+              "checkpoint-selection/default-2e6", "checkpoint-selection/default-3.5m-all",
+              "checkpoint-selection/default-3.5m-last6", "one-gait/decode-penalty-from-2e6", "one-gait/gain-2e6",
+              "one-gait/gain-3.5m-all", "one-gait/gain-3.5m-last6", "two-value-bound/gain-steering-2e6",
+              "two-value-bound/gain-4value-2e6")
+
+
+def _stored_selections(folder: str) -> list[tuple[str, dict]]:
+    """(path, selection.json) of each research/FOLDER/*/selection.json."""
+    paths = sorted(glob.glob(os.path.join(RESEARCH, folder, "*", "selection.json")))
+    return [(p, json.load(open(p))) for p in paths]
+
+
+def _stage1_rows(folder: str, after: int = 0) -> list[dict]:
+    return [row_from_json(r) for f in sorted(glob.glob(os.path.join(RESEARCH, folder, "*", "check.json")))
+            for r in json.load(open(f))["runs"] if r["first_seed"] == 0 and r["timesteps"] > after]
+
+
+def test_every_stored_selection_follows_the_rule():
+    """Each stored selection: the rule applied to its stored check rows picks the stored choice, and the held-out
+    verdict is the stored held-out check's."""
+    n_runs = 0
+    for folder in SELECTIONS:
+        for p, sel in _stored_selections(folder):
+            n_runs += 1
+            d = os.path.dirname(p)
+            rows = {r["label"]: row_from_json(r) for r in json.load(open(os.path.join(d, "check.json")))["runs"]}
+            n = len(sel["selection_reset_seeds"]) // 2
+            labels = [c["label"] for c in sel["candidates"]]
+            suffix = [""] + [f"-r{2 * k}" for k in range(1, n)]
+            i = choose([merge_stages([rows.get(lab + s) for s in suffix]) for lab in labels], W)
+            assert sel["chosen"] == (None if i is None else labels[i]), p
+            held = json.load(open(os.path.join(d, "heldout.json")))["runs"]
+            assert sel["passes_heldout"] == bool(held and held[0]["passes"]), p
+            if held:
+                assert held[0]["first_seed"] == sel["heldout_reset_seeds"][0] == 2 * n, p
+    assert n_runs >= 40
+
+
+def test_the_gain_form_runs_at_3_5e6_fail_between_the_trained_omegas_by_veering():
+    """research/one-gait: of the stage-1 cells at omega 15 and 20 of the 39 candidates past 2e6 steps, 56 miss the
+    walk bar; none falls, 45 veer (|net turn| >= pi/2)."""
+    rows = _stage1_rows("one-gait/gain-3.5m-all", after=2_000_000)
+    f = failure_modes(rows, (15.0, 20.0))
+    assert len(rows) == 39 and f["fails"]["cells"] == 56 and f["walks"]["cells"] == 22
+    assert f["fails"]["modes"] == {"fell": 0, "veered": 45, "short": 8, "other": 3}
+    assert round(f["fails"]["median_abs_turn_rad"], 2) == 2.70 and round(f["walks"]["median_abs_turn_rad"], 2) == 0.45
+
+
+def test_with_four_trained_omegas_the_gain_form_walks_at_the_untrained_ones():
+    """research/two-value-bound: at the untrained omegas 12.5 / 17.5 / 22.5, the stage-1 cells of seeds 9, 10 and
+    13 walk in 51 of 54 with a 4-value p(omega), against 29 of 54 with 2 values (18 of the 25 failing veer)."""
+    def cells(run):
+        files = [os.path.join(RESEARCH, run.format(s), "check.json") for s in (9, 10, 13)]
+        rows = [row_from_json(r) for f in files for r in json.load(open(f))["runs"] if r["first_seed"] == 0]
+        return failure_modes(rows, (12.5, 17.5, 22.5))
+
+    two = cells("one-gait/gain-2e6/ant-cvae-gain-s{}")
+    four = cells("two-value-bound/gain-4value-2e6/ant-cvae4-gain-s{}")
+    assert (two["walks"]["cells"], two["fails"]["cells"], two["fails"]["modes"]["veered"]) == (29, 25, 18)
+    assert (four["walks"]["cells"], four["fails"]["cells"]) == (51, 3)
+
+
+def test_the_stored_scoreboard_counts_the_stored_selections():
+    """research/two-value-bound/scoreboard.json: each configuration's held-out count and interval are those of the
+    selection.json files it names."""
+    board = json.load(open(os.path.join(RESEARCH, "two-value-bound", "scoreboard.json")))
+    assert "passes_heldout" not in board  # runs of several configurations: counted per configuration only
+    assert len(board["arms"]) >= 8
+    root = os.path.join(RESEARCH, "..")
+    for arm, a in board["arms"].items():
+        stored = [json.load(open(os.path.join(root, board["runs"][r], "selection.json")))["passes_heldout"]
+                  for r in a["runs"]]
+        assert (a["passes_heldout"], a["of"]) == (sum(stored), len(stored)), arm
+        assert a["ci95"] == pytest.approx(list(clopper_pearson(sum(stored), len(stored)))), arm
+    gain = board["arms"]["clock-gain, 2e6"]
+    assert (gain["passes_heldout"], gain["of"]) == (1, 3) and gain["runs"][1].endswith("ant-cvae-gain-s13")
+    default = board["arms"]["default, 2e6 (seeds 3-13)"]
+    assert (default["passes_heldout"], default["of"]) == (7, 11)  # 7 of 11 seeds
+    four = board["arms"]["clock-gain, 4-value p(omega), 2e6"]
+    assert (four["passes_heldout"], four["of"]) == (4, 4) and round(four["ci95"][0], 2) == 0.40
+
+
+def test_clopper_pearson_of_the_default_procedure_is_the_quoted_interval():
+    lo, hi = clopper_pearson(7, 11)
+    assert (round(lo, 2), round(hi, 2)) == (0.31, 0.89)  # 7 of 11, 95 % interval 31-89 %
+
+
+# ---------------------------------------------------------------------------------------- stored configs
+def _configs(folder: str, min_runs: int = 3, window: bool = True):
+    """(path, label, raw config dict) of every candidate of the stored selections research/FOLDER/*; with
+    ``window``, each run selected over the default window (6 candidates, two stages)."""
+    selections = _stored_selections(folder)
+    assert len(selections) >= min_runs, folder
+    for p, sel in selections:
+        if window:
+            assert len(sel["candidates"]) == 6 and sel["stages"] == 2, p
+        for label, cfg in sel["configs"].items():
+            yield p, label, sel, cfg
+
+
+def _current(raw: dict, **changes):
+    """A stored (version-1) config dict, with ``changes`` applied to the raw fields, as a current TrainConfig."""
+    from learned.config import TrainConfig
+
+    return TrainConfig.from_stored({**raw, **changes})
+
+
+def _preset(stored, recipe: str):
+    """What `train_learned.py --recipe RECIPE` gives for the stored config's env, variant, seed and env workers."""
+    from learned.config import table_defaults
+
+    return table_defaults(stored.env_id, stored.variant, recipe, seed=stored.seed, workers=stored.workers)
+
+
+def test_the_default_procedures_runs_trained_with_the_default_config():
+    """checkpoint-selection/default-2e6: trained with what `train_learned.py` gives without options (the
+    clock-fixed preset), up to the seed and the env workers."""
+    from learned.config import DEFAULT_RECIPE
+
+    for p, _, _, raw in _configs("checkpoint-selection/default-2e6"):
+        stored = _current(raw)
+        assert stored == _preset(stored, DEFAULT_RECIPE), p
+
+
+def test_the_runs_switched_to_the_clock_decoding_term_are_the_default_runs():
+    """one-gait/decode-penalty-from-2e6: the default runs resumed at 2e6 steps with `--recipe clock-decode
+    --timesteps 3500000 --resume --change clock_decode`: every candidate's config is the default's but for the
+    budget and the clock-decoding term's penalty form."""
+    for p, _, _, raw in _configs("one-gait/decode-penalty-from-2e6"):
+        assert (raw["timesteps"], raw["clock_decode"], raw.get("clock_decode_form", "penalty")) == (
+            3_500_000, 1.0, "penalty"), p
+        stored = _current(raw, timesteps=2_000_000, clock_decode=0.0)
+        assert stored == _preset(stored, "clock-fixed"), p
+
+
+def test_the_gain_form_runs_are_the_clock_gain_preset_from_scratch():
+    """one-gait/gain-2e6: `train_learned.py --recipe clock-gain --workers 0 --seed S`."""
+    for p, _, _, raw in _configs("one-gait/gain-2e6"):
+        stored = _current(raw)
+        assert stored == _preset(stored, "clock-gain"), p
+
+
+def test_the_gain_form_runs_with_steering_practice_are_the_clock_gain_preset_with_a_target_angle():
+    """two-value-bound/gain-steering-2e6: `train_learned.py --recipe clock-gain --target-angle 0.785 --workers 0
+    --seed S`: the clock-gain preset's config but for the walk target's angle."""
+    for p, _, _, raw in _configs("two-value-bound/gain-steering-2e6"):
+        assert raw["target_angle"] == 0.785, p
+        stored = _current(raw, target_angle=0.0)
+        assert stored == _preset(stored, "clock-gain"), p
+
+
+def test_the_4_value_gain_form_runs_are_the_clock_gain_preset_over_four_omegas():
+    """two-value-bound/gain-4value-2e6: `train_learned.py --recipe clock-gain --omegas 10 15 20 25 --workers 0
+    --seed S`: the clock-gain preset's config but for p(omega) over four values."""
+    import dataclasses
+
+    for p, _, _, raw in _configs("two-value-bound/gain-4value-2e6", min_runs=4):
+        stored = _current(raw)
+        assert tuple(stored.omegas) == (10.0, 15.0, 20.0, 25.0), p
+        assert dataclasses.replace(stored, omegas=(10.0, 25.0)) == _preset(stored, "clock-gain"), p
+
+
+def _continued(folder: str, recipe: str):
+    """The runs resumed from 2e6 to 3.5e6 steps with `--timesteps 3500000 --resume`: each candidate carries the
+    budget of its segment (2e6 up to the resume, 3.5e6 after it) and is the preset's config otherwise."""
+    budgets = {}
+    for p, label, sel, raw in _configs(folder, min_runs=3, window=False):
+        steps = next(c["timesteps"] for c in sel["candidates"] if c["label"] == label)
+        assert raw["timesteps"] == (2_000_000 if steps <= 2_000_000 else 3_500_000), (p, label)
+        budgets.setdefault(p, set()).add(raw["timesteps"])
+        stored = _current(raw, timesteps=2_000_000)
+        assert stored == _preset(stored, recipe), (p, label)
+    assert all(3_500_000 in b for b in budgets.values())
+
+
+@pytest.mark.parametrize("folder", ["checkpoint-selection/default-3.5m-all", "checkpoint-selection/default-3.5m-last6"])
+def test_the_runs_continued_to_3_5e6_steps_are_the_default_runs(folder):
+    _continued(folder, "clock-fixed")
+
+
+@pytest.mark.parametrize("folder", ["one-gait/gain-3.5m-all", "one-gait/gain-3.5m-last6"])
+def test_the_gain_form_runs_continued_to_3_5e6_steps_are_the_clock_gain_runs(folder):
+    _continued(folder, "clock-gain")
+
+
+# ------------------------------------------------------------------------------ tables regenerate verbatim
+def _stored_tables() -> list[str]:
+    """The JSON of every stored table made by a research script that re-evaluates nothing."""
+    out = []
+    for f in sorted(glob.glob(os.path.join(RESEARCH, "**", "*.json"), recursive=True)):
+        if os.path.basename(f) in ("summary.json", "failures.json", "mid.json", "untrained.json", "scoreboard.json"):
+            cmd = json.load(open(f)).get("command", "")
+            if cmd.startswith(("research/scripts/summarize_selections.py", "research/scripts/summarize_checks.py")):
+                out.append(os.path.relpath(f, RESEARCH))
+    return out
+
+
+@pytest.mark.parametrize("table", _stored_tables())
+def test_a_stored_table_is_what_its_stored_command_makes_now(table, tmp_path):
+    """Each table's command, rerun from the repository root into a temporary folder, writes the same table."""
+    import shlex
+    import subprocess
+    import sys
+
+    root = os.path.join(RESEARCH, "..")
+    path = os.path.join(RESEARCH, table)
+    argv = shlex.split(json.load(open(path))["command"])
+    out = argv.index("--out")
+    if argv[0].endswith("summarize_checks.py"):  # --out names a folder (OUT/summary.md)
+        argv[out + 1], made = str(tmp_path), str(tmp_path / "summary.md")
+    else:  # --out names the files' stem (OUT.md, OUT.json)
+        argv[out + 1], made = str(tmp_path / "t"), str(tmp_path / "t.md")
+    subprocess.run([sys.executable, *argv], cwd=root, check=True, capture_output=True, timeout=300)
+    stored = open(path[: -len(".json")] + ".md").read().split("\n", 1)[1]  # past the `Generated by` line
+    assert open(made).read().split("\n", 1)[1] == stored
+
+
+def test_the_mlp_vs_sb3_comparison_is_reproduced_from_the_stored_progress_files(tmp_path):
+    """research/mlp-vs-sb3/compare.json recomputed from the progress.csv files beside it: every seed counted, the
+    MLP mean >= 2,200 and no detectable difference from SB3."""
+    import subprocess
+    import sys
+
+    d = os.path.join(RESEARCH, "mlp-vs-sb3")
+    shipped = json.load(open(os.path.join(d, "compare.json")))
+    runs = sorted(glob.glob(os.path.join(d, "ant-mlp-s*")))
+    ref = sorted(glob.glob(os.path.join(d, "sb3-ppo-s*")))
+    assert len(shipped["runs"]["returns"]) == len(runs) >= 2 and len(shipped["reference"]["returns"]) == len(ref)
+    out = str(tmp_path / "compare.json")
+    subprocess.run([sys.executable, os.path.join(RESEARCH, "scripts", "compare_returns.py"), "--runs", *runs,
+                    "--reference", *ref, "--out", out], check=True, capture_output=True, timeout=120)
+    again = json.load(open(out))
+    for k in ("runs", "reference"):
+        assert again[k]["returns"] == pytest.approx(shipped[k]["returns"])
+    assert again["runs"]["mean"] >= 2200.0 and again["permutation_p"] > 0.05

@@ -1,0 +1,39 @@
+#!/usr/bin/env python
+"""Regenerate the tables of README.md and docs/ from the zoo's files, so that no number there is typed by hand:
+the results at a glance (README.md, from each zoo entry's eval/eval.csv) and the benchmark table
+(docs/performance.md, from zoo/benchmark.json).  Prints them; with --write replaces each table between its
+markers.  tests/test_docs.py fails when a file is stale.
+
+  python scripts/docs_tables.py --write
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _cli import run  # noqa: E402
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+
+
+def main() -> None:
+    from cpgbench.docs import regenerate
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--write", action="store_true", help="write the tables into the files (default: print them)")
+    a = ap.parse_args()
+    for path, text in regenerate(ROOT).items():
+        if a.write:
+            from cpgbench.io import atomic_write_text
+
+            atomic_write_text(path, text)
+            print(f"wrote {os.path.relpath(path, ROOT)}")
+        else:
+            print(f"== {os.path.relpath(path, ROOT)}\n{text}")
+
+
+if __name__ == "__main__":
+    run(main)
