@@ -23,11 +23,12 @@ def _env():
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--timesteps", type=int, default=1_000_000)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="runs/sb3-ppo-s0")
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--timesteps", type=int, default=1_000_000, help="training steps")
+    ap.add_argument("--seed", type=int, default=0, help="training seed")
+    ap.add_argument("--out", default="runs/sb3-ppo-s{seed}", help="the run's folder ({seed}: the training seed)")
     a = ap.parse_args()
+    a.out = a.out.format(seed=a.seed)
     try:
         import numpy as np
         import torch

@@ -95,11 +95,13 @@ def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
                          "(scripts/select_checkpoint.py); a multiple of --checkpoint-every; 0 = keep only the last "
                          "(the default; clock-fixed, clock-gain: 3 x --checkpoint-every)")
     ap.add_argument("--seed", type=int, default=d.seed, metavar="S", help="training seed")
-    ap.add_argument("--seeds", type=int, nargs="+", default=None,
-                    help="train one run per seed in parallel on --executor, into OUT/seed<k>, and summarize")
-    ap.add_argument("--executor", choices=["serial", "local", "ray"], default="local", help="runs --seeds on")
+    ap.add_argument("--train-seeds", type=int, nargs="+", default=None, metavar="S",
+                    help="train one run per training seed in parallel on --executor, into OUT/seed<k>, and "
+                         "summarize (elsewhere --seeds N is a count of reset seeds)")
+    ap.add_argument("--executor", choices=["serial", "local", "ray"], default="local",
+                    help="runs --train-seeds on")
     ap.add_argument("--ray-address", default=None, help="with --executor ray: the cluster to join (default: local)")
-    ap.add_argument("--parallel", type=int, default=2, help="seeds trained at once (with --seeds)")
+    ap.add_argument("--parallel", type=int, default=2, help="seeds trained at once (with --train-seeds)")
     ap.add_argument("--out", default=None, help="the run's folder (default: runs/<env>-<variant>-s<seed>)")
     ap.add_argument("--resume", action="store_true",
                     help="continue OUT/checkpoint.pt; a new --timesteps extends the budget (recorded in "
@@ -134,15 +136,15 @@ def main() -> None:
         a.keep_every = keep * cfg.checkpoint_every
     check_keep_every(a.keep_every, cfg.checkpoint_every)  # before any seed starts
     out = a.out or os.path.join("runs", f"{a.env.split('Bullet')[0].lower()}-{a.variant}-s{a.seed}")
-    if a.seeds:
+    if a.train_seeds:
         from cpgbench.executor import make_executor
         from learned.multiseed import train_seeds
 
         with make_executor(a.executor, a.parallel, a.ray_address) as ex:
-            summ = train_seeds(cfg, a.seeds, out, ex, eval_omegas=[10.0 + 2.5 * i for i in range(7)],
+            summ = train_seeds(cfg, a.train_seeds, out, ex, eval_omegas=[10.0 + 2.5 * i for i in range(7)],
                                keep_every=a.keep_every)
         for k, (m, h) in summ["mean_ci95"].items():
-            print(f"{k:>24}: {m:.3f} ± {h:.3f} (95 % CI over {len(a.seeds)} seeds)")
+            print(f"{k:>24}: {m:.3f} ± {h:.3f} (95 % CI over {len(a.train_seeds)} seeds)")
         print(f"wrote {os.path.join(out, 'seeds_summary.json')}")
         return
     last = train(cfg, out, resume=a.resume, keep_every=a.keep_every)

@@ -126,7 +126,7 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     (["train_learned.py", "--recipe", "thesis", "--clock-decode", "1", "--out", "{tmp}/x"],
      "clock-decoding term needs the clock recipe"),
     (["train_learned.py", "--keep-every", "15", "--out", "{tmp}/x"], "multiple of --checkpoint-every"),
-    (["train_learned.py", "--keep-every", "15", "--seeds", "0", "1", "--out", "{tmp}/x"],
+    (["train_learned.py", "--keep-every", "15", "--train-seeds", "0", "1", "--out", "{tmp}/x"],
      "multiple of --checkpoint-every"),
     (["select_checkpoint.py", "--checkpoint", "{tmp}/a.pt", "--stages", "1", "--heldout-first-seed", "1",
       "--out", "{tmp}/x"], "overlaps the selection reset seeds 0-1"),
