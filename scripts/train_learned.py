@@ -68,21 +68,21 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+PPO_FLAGS = (  # TrainConfig field -> help
+    ("lr", "Adam learning rate"), ("num_envs", "parallel envs"), ("n_steps", "steps per env per rollout"),
+    ("minibatches", "minibatches per epoch"), ("epochs", "passes over each rollout"),
+    ("clip", "PPO's probability-ratio clip"), ("gae_lambda", "GAE's lambda"), ("gamma", "discount factor"),
+    ("vf_coef", "value loss coefficient"), ("ent_coef", "entropy bonus coefficient"),
+    ("max_grad_norm", "gradient norm clip"), ("hidden", "width of the policy's and representation's layers"),
+    ("value_hidden", "width of the value network's layers"),
+)
+
+
 def _add_ppo_flags(ap: argparse.ArgumentParser, d) -> None:
     """Table 4.1's PPO settings and the networks' widths."""
-    ap.add_argument("--lr", type=float, default=d.lr, help="Adam learning rate")
-    ap.add_argument("--num-envs", type=int, default=d.num_envs, help="parallel envs")
-    ap.add_argument("--n-steps", type=int, default=d.n_steps, help="steps per env per rollout")
-    ap.add_argument("--minibatches", type=int, default=d.minibatches, help="minibatches per epoch")
-    ap.add_argument("--epochs", type=int, default=d.epochs, help="passes over each rollout")
-    ap.add_argument("--clip", type=float, default=d.clip, help="PPO's probability-ratio clip")
-    ap.add_argument("--gae-lambda", type=float, default=d.gae_lambda, help="GAE's lambda")
-    ap.add_argument("--gamma", type=float, default=d.gamma, help="discount factor")
-    ap.add_argument("--vf-coef", type=float, default=d.vf_coef, help="value loss coefficient")
-    ap.add_argument("--ent-coef", type=float, default=d.ent_coef, help="entropy bonus coefficient")
-    ap.add_argument("--max-grad-norm", type=float, default=d.max_grad_norm, help="gradient norm clip")
-    ap.add_argument("--hidden", type=int, default=d.hidden, help="width of the policy's and representation's layers")
-    ap.add_argument("--value-hidden", type=int, default=d.value_hidden, help="width of the value network's layers")
+    for field, text in PPO_FLAGS:  # the flag is the field's name; its type and default are the config's
+        default = getattr(d, field)
+        ap.add_argument("--" + field.replace("_", "-"), type=type(default), default=default, help=text)
 
 
 def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:

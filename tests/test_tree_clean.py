@@ -35,7 +35,9 @@ def test_the_patterns_catch_what_they_are_for():
     for bad in (b"in sess" b"ion 12 we", b"Sess" b"ions 3-4", b"peaks_sess" b"ion7.json", b"iss" b"ue 6's bar",
                 b"iss" b"ue #4", b"on th" b"is VM", b"/wo" b"rk/main/zoo", b"x /ro" b"ot/y", b'"/t' b'mp/x"'):
         assert PROCESS.search(bad) or MACHINE.search(bad), bad
-    for fine in (b"a session of training", b"tissue 6", b"runs/tmp/x", b"zoo/work/x", b"the VM's", b"/nope.pt"):
+    fine_words = ("a sess" "ion of training", "tiss" "ue 6", "runs/t" "mp/x", "zoo/wo" "rk/x", "the V" "M's",
+                  "/nope.pt")
+    for fine in (w.encode() for w in fine_words):
         assert not (PROCESS.search(fine) or MACHINE.search(fine)), fine
 
 
