@@ -64,11 +64,24 @@ def repo_relative(path: str) -> str:
     return os.path.relpath(p, ROOT) if p.startswith(ROOT + os.sep) else path
 
 
+_COMMAND: list[str] | None = None  # the running command's argv, set by the scripts' runner (set_command)
+
+
+def set_command(argv: list[str] | None) -> list[str] | None:
+    """Record ``argv`` (script first) as the command that stored files name, in place of ``sys.argv`` (a command
+    run in-process, or through its console entry point); returns the previous value, ``None`` to restore."""
+    global _COMMAND
+    prev, _COMMAND = _COMMAND, None if argv is None else [str(a) for a in argv]
+    return prev
+
+
 def _argv() -> list[str]:
-    """``sys.argv`` with a script file given by a path inside the repository written relative to it."""
-    if sys.argv and os.path.isfile(sys.argv[0]):
-        return [repo_relative(sys.argv[0]), *sys.argv[1:]]
-    return list(sys.argv)
+    """The running command (``set_command``) or ``sys.argv``, with a script file given by a path inside the
+    repository written relative to it."""
+    argv = _COMMAND if _COMMAND is not None else sys.argv
+    if argv and os.path.isfile(argv[0]):
+        return [repo_relative(argv[0]), *argv[1:]]
+    return list(argv)
 
 
 def argv_line() -> str:

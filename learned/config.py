@@ -34,14 +34,17 @@ class Preset:
 # "clock-fixed", the scripts' default procedure: the clock recipe for 2e6 steps with the intrinsic term ramped in
 # over 15-45 % of the run (0.3M-0.9M steps), the CVAE policy's encoding conditioned on the top trained omega
 # (policy_omega_fixed), and every third checkpoint kept for scripts/select_checkpoint.py.  "clock-gain": the same
-# with the clock-decoding term (learned/extensions/clock_decode.py) at coefficient 1.
+# with the clock-decoding term (learned/extensions/clock_decode.py) at coefficient 1.  "clock-gain4", the scripts'
+# default: clock-gain over the thesis's 4-value p(omega) = {10, 15, 20, 25}, the best measured pass rate
+# (docs/recipes.md); the thesis's 2-value setting is `--omegas 10 25` away.
 _CLOCK_FIXED = Preset("clock", (("timesteps", 2_000_000), ("warmup_start", 0.15), ("warmup_end", 0.45)),
                       fixed_top_omega=True, keep_checkpoints=3)
+_CLOCK_GAIN = replace(_CLOCK_FIXED, settings=_CLOCK_FIXED.settings + (("clock_decode", ClockDecodeConfig(coef=1.0)),))
 PRESETS = {"clock-fixed": _CLOCK_FIXED,
-           "clock-gain": replace(_CLOCK_FIXED, settings=_CLOCK_FIXED.settings + (
-               ("clock_decode", ClockDecodeConfig(coef=1.0)),))}
+           "clock-gain": _CLOCK_GAIN,
+           "clock-gain4": replace(_CLOCK_GAIN, settings=_CLOCK_GAIN.settings + (("omegas", (10.0, 15.0, 20.0, 25.0)),))}
 SCRIPT_RECIPES = RECIPES + tuple(PRESETS)
-DEFAULT_RECIPE = "clock-fixed"  # the scripts' default: the procedure that walks and modulates (README)
+DEFAULT_RECIPE = "clock-gain4"  # the scripts' default: the procedure with the best measured pass rate
 # What the clock recipe changes besides its own mechanism: omega read as the cycle's angular frequency (the thesis
 # reads Eq. 2.1 so) and beta applied to the normalized intrinsic term.  `thesis` is Table 4.2.
 RECIPE_DEFAULTS = {"thesis": {}, "clock": {"oscillator": "angular", "beta": 1.0}}

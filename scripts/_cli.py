@@ -1,7 +1,9 @@
-"""Shared bits of the thin command-line scripts: one-line errors instead of tracebacks."""
+"""Shared bits of the thin command-line scripts: one-line errors instead of tracebacks, help with defaults, and
+the flags every evaluating command shares (docs/design.md lists what each flag name means)."""
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 from collections.abc import Callable
@@ -9,16 +11,27 @@ from collections.abc import Callable
 from cpgbench.errors import CpgbenchError
 
 
-def run(main: Callable[[], object]) -> None:
-    """Call ``main``; a :class:`CpgbenchError` (bad input) prints ``error: ...`` on one line and exits 2."""
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Every flag's default shown beside its help; the description kept as written."""
+
+
+def run(main: Callable[[list[str] | None], object], argv: list[str] | None = None) -> None:
+    """Call ``main(argv)`` (``None``: the command line); a :class:`CpgbenchError` (bad input) prints
+    ``error: ...`` on one line and exits 2."""
+    from cpgbench.io import set_command
+
+    script = getattr(sys.modules.get(getattr(main, "__module__", "")), "__file__", None) or sys.argv[0]
+    prev = set_command([script, *(sys.argv[1:] if argv is None else argv)])  # as `python scripts/NAME.py ...`
     try:
-        main()
+        main(argv)
     except CpgbenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         sys.exit(130)
+    finally:
+        set_command(prev)
 
 
 def load_controller(kind: str, path: str | None, env_id: str | None = None, **kwargs):
@@ -61,3 +74,49 @@ def progress_bar(total: int, desc: str):
         bar.set_postfix(omega=rec["omega"], progress=f"{rec['progress_return']:.0f}")
 
     return bar, cb
+
+
+def add_episode_flags(ap: argparse.ArgumentParser, omegas: list[float], seeds: int) -> None:
+    """The evaluation grid and where it runs, the same flags in every command that evaluates."""
+    from cpgbench.executor import EXECUTORS
+
+    ap.add_argument("--omegas", type=float, nargs="*", default=omegas, help="commanded omegas (rad/s)")
+    ap.add_argument("--seeds", type=int, default=seeds, help="reset seeds per omega: 0 .. SEEDS-1")
+    ap.add_argument("--steps", type=int, default=1000, help="control steps per episode (0.0165 s each)")
+    ap.add_argument("--workers", type=int, default=2, help="episode worker processes (0: in this process)")
+    ap.add_argument("--executor", choices=EXECUTORS, default="local",
+                    help="where the episodes run: in order, on local processes, or on a Ray cluster")
+
+
+def add_video_flags(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--video", action="store_true",
+                    help="also record one episode per controller (reset seed 0) as OUT/video_<name>_omega<W>.mp4")
+    ap.add_argument("--video-omega", type=float, default=None,
+                    help="the video's omega (default: the middle one of --omegas)")
+    ap.add_argument("--video-steps", type=int, default=600, help="the video's control steps")
+
+
+def check_video_flags(a: argparse.Namespace) -> None:
+    """The video flags' one-line errors, before any episode runs."""
+    from cpgbench.errors import check_omega
+
+    if a.video and a.video_steps < 1:
+        raise CpgbenchError(f"--video-steps must be >= 1, got {a.video_steps}")
+    if a.video and a.video_omega is not None:
+        check_omega(a.video_omega)
+
+
+def record_videos(controllers, a: argparse.Namespace, out: str) -> list[str]:
+    """With ``--video``: one video per controller into ``out``; the paths written."""
+    if not a.video:
+        return []
+    from cpgbench.video import record_episode
+
+    omegas = sorted(a.omegas)
+    w = a.video_omega if a.video_omega is not None else omegas[(len(omegas) - 1) // 2]
+    paths = []
+    for c in controllers:
+        path = os.path.join(out, f"video_{c.name}_omega{w:g}.mp4")
+        record_episode(c, w, path, steps=a.video_steps, reset_seed=0, force=True)
+        paths.append(path)
+    return paths

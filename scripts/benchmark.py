@@ -10,13 +10,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import resource
-import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import HelpFormatter, run
 
 
 def env_rate(env_id: str, fast: bool, steps: int) -> float:
@@ -138,12 +135,16 @@ def cpg_rate(workers: int, popsize: int, steps: int) -> float:
     return popsize / dt, popsize * len(cfg.omegas) * steps / dt
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", default=None, help="write the table as JSON here")
-    a = ap.parse_args()
+def make_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="short measurements (a smoke run; ratios are noisier)")
+    ap.add_argument("--workers", type=int, default=2, help="worker processes of the parallel measurements")
+    ap.add_argument("--json", default=None, metavar="FILE", help="also write the table to this JSON file")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
+    a = make_parser().parse_args(argv)
     q = a.quick
     env_steps, vec_steps = (2000, 2000) if q else (10000, 16000)
     ppo_steps = 8192 if q else 81920
@@ -187,10 +188,15 @@ def main() -> None:
     rss_c = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     add("peak RSS (this process)", rss, "MiB")
     add("peak RSS (largest child)", rss_c, "MiB")
-    if a.out:
-        with open(a.out, "w") as f:
+    if a.json:
+        with open(a.json, "w") as f:
             json.dump([{"row": n, "value": v, "unit": u} for n, v, u in rows], f, indent=2)
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

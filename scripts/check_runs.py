@@ -2,60 +2,70 @@
 """Score trained runs against the family check — walks at every walk omega, gait frequency follows omega, encoded
 states turn at the cycle frequency — one row per checkpoint; writes check.json, check.md and each run's eval.csv.
 
-  python scripts/check_runs.py --checkpoint runs/a/checkpoint.pt runs/b/checkpoint.pt --label a b --out DIR
+  python scripts/check_runs.py --checkpoints runs/a/checkpoint.pt runs/b/checkpoint.pt --label a b --out DIR
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import checkpoint_labels, default_omegas, load_controller, run  # noqa: E402
+from cpgbench_scripts._cli import (
+    HelpFormatter,
+    add_episode_flags,
+    checkpoint_labels,
+    default_omegas,
+    load_controller,
+    run,
+)
 
 
-def main() -> None:
-    from cpgbench.errors import CpgbenchError
-    from cpgbench.executor import EXECUTORS, make_executor
-    from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
-    from learned.analysis import Criteria, conditioning_swap, heading_information
-    from learned.checks import check_row, group_markdown, markdown
+def make_parser() -> argparse.ArgumentParser:
+    from learned.analysis import Criteria
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--checkpoint", nargs="+", required=True)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--checkpoints", nargs="+", action="extend", required=True, metavar="FILE",
+                    help="the checkpoint.pt files to score")
     ap.add_argument("--label", nargs="*", default=None, help="one name per checkpoint (default: its folder)")
     ap.add_argument("--group", nargs="*", default=None,
                     help="one group name per checkpoint (e.g. one training configuration): adds a per-group "
                          "summary table")
-    ap.add_argument("--omegas", type=float, nargs="*", default=default_omegas())
-    ap.add_argument("--seeds", type=int, default=2, help="reset seeds per omega")
+    add_episode_flags(ap, default_omegas(), seeds=2)
     ap.add_argument("--first-seed", type=int, default=0,
                     help="first reset seed (seeds FIRST .. FIRST+SEEDS-1): past the seeds a checkpoint was chosen "
                          "on, a held-out check")
-    ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--min-progress", type=float, default=Criteria.min_progress)
-    ap.add_argument("--min-slope", type=float, default=Criteria.min_slope)
+    ap.add_argument("--min-progress", type=float, default=Criteria.min_progress,
+                    help="walks: progress return per episode at least this")
+    ap.add_argument("--min-slope", type=float, default=Criteria.min_slope,
+                    help="modulates: observed gait frequency against the cycle frequency, slope at least this")
     ap.add_argument("--heading", action="store_true",
                     help="clock recipe: also measure how much of the heading the policy's latent input carries "
                          "(learned.analysis.heading_information, 2 reset seeds per walk omega)")
     ap.add_argument("--swap", action="store_true",
                     help="clock recipe: also evaluate each untrained walk omega with the encoder conditioned on each "
                          "trained omega, the clock at the episode's own (learned.analysis.conditioning_swap)")
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--executor", choices=EXECUTORS, default="local")
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
-    labels = checkpoint_labels(a.checkpoint, a.label, a.group)
+    ap.add_argument("--out", required=True, help="the check's folder")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
+    from cpgbench.errors import CpgbenchError
+    from cpgbench.executor import make_executor
+    from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
+    from learned.analysis import Criteria, conditioning_swap, heading_information
+    from learned.checks import check_row, group_markdown, markdown
+
+    a = make_parser().parse_args(argv)
+    labels = checkpoint_labels(a.checkpoints, a.label, a.group)
     if a.first_seed < 0:
         raise CpgbenchError(f"--first-seed must be >= 0, got {a.first_seed}")
     reset_seeds = range(a.first_seed, a.first_seed + a.seeds)
     crit = Criteria(min_progress=a.min_progress, min_slope=a.min_slope)
-    ctrls = [load_controller("learned", p) for p in a.checkpoint]  # fail on a bad file before any work
+    ctrls = [load_controller("learned", p) for p in a.checkpoints]  # fail on a bad file before any work
     os.makedirs(a.out, exist_ok=True)
     rows = []
     with make_executor(a.executor, a.workers) as ex:
-        for label, path, ctrl in zip(labels, a.checkpoint, ctrls):
+        for label, path, ctrl in zip(labels, a.checkpoints, ctrls):
             res = check_row(ctrl, path, label, a.omegas, a.seeds, crit, a.steps, ex, a.out, a.first_seed)
             if a.heading and ctrl.cfg.recipe == "clock" and ctrl.agent.rep is not None:
                 res["heading"] = {w: heading_information(ctrl, w, a.steps) for w in crit.walk_omegas}
@@ -85,5 +95,10 @@ def main() -> None:
     print(md)
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

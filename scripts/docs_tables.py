@@ -11,20 +11,23 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import HelpFormatter, run
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 
 
-def main() -> None:
+def make_parser() -> argparse.ArgumentParser:
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--write", action="store_true", help="write the tables into the files (default: print them)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
     from cpgbench.docs import regenerate
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--write", action="store_true", help="write the tables into the files (default: print them)")
-    a = ap.parse_args()
+    a = make_parser().parse_args(argv)
     for path, text in regenerate(ROOT).items():
         if a.write:
             from cpgbench.io import atomic_write_text
@@ -35,5 +38,10 @@ def main() -> None:
             print(f"== {os.path.relpath(path, ROOT)}\n{text}")
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

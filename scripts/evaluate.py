@@ -6,30 +6,40 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import default_omegas, load_controller, progress_bar, run  # noqa: E402
+from cpgbench_scripts._cli import (
+    HelpFormatter,
+    add_episode_flags,
+    add_video_flags,
+    check_video_flags,
+    default_omegas,
+    load_controller,
+    progress_bar,
+    record_videos,
+    run,
+)
 
 
-def main() -> None:
+def make_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--controller", choices=["cpg", "learned"], required=True, help="which kind of file follows")
+    ap.add_argument("--cpg", default=None, help="with --controller cpg: the cpg.json")
+    ap.add_argument("--checkpoint", default=None, help="with --controller learned: the checkpoint.pt")
+    add_episode_flags(ap, default_omegas(), seeds=3)
+    ap.add_argument("--out", required=True, help="the evaluation's folder")
+    add_video_flags(ap)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
     from cpgbench import plots
     from cpgbench.evaluator import evaluate, write_csv
-    from cpgbench.executor import EXECUTORS, make_executor
+    from cpgbench.executor import make_executor
     from cpgbench.io import atomic_write_json
     from cpgbench.stats import tracking
 
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--controller", choices=["cpg", "learned"], required=True)
-    ap.add_argument("--cpg", default=None)
-    ap.add_argument("--checkpoint", default=None)
-    ap.add_argument("--omegas", type=float, nargs="*", default=default_omegas())
-    ap.add_argument("--seeds", type=int, default=3, help="number of reset seeds (0..N-1)")
-    ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--executor", choices=EXECUTORS, default="local")
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
+    a = make_parser().parse_args(argv)
+    check_video_flags(a)
     ctrl = load_controller(a.controller, a.cpg if a.controller == "cpg" else a.checkpoint)
     os.makedirs(a.out, exist_ok=True)
     n = len(a.omegas) * a.seeds
@@ -67,8 +77,14 @@ def main() -> None:
         print(f"{w:6.1f} {cyc:7.2f} {obs:9.2f} {abs(obs - cyc) / cyc:8.1%} {prog:9.1f} {tau:7.1f}  {note}"
               + (f", {falls} fell" if falls else ""))
     print(f"tracking: {summary['tracking']}")
-    print(f"wrote {a.out}/eval.csv, frequency.png, gait_*.png, summary.json")
+    videos = record_videos([ctrl], a, a.out)
+    print(f"wrote {a.out}/eval.csv, frequency.png, gait_*.png, summary.json" + "".join(f", {v}" for v in videos))
+
+
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
 
 
 if __name__ == "__main__":
-    run(main)
+    cli()

@@ -6,34 +6,35 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import load_controller, progress_bar, run  # noqa: E402
+from cpgbench_scripts._cli import HelpFormatter, add_episode_flags, load_controller, progress_bar, run
 
 DEFAULT_CPG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo", "cpg-thesis", "cpg.json")
 
 
-def main() -> None:
+def make_parser() -> argparse.ArgumentParser:
+    from cpgbench.sensitivity import default_scales
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--cpg", default=None, help="the CPG's cpg.json (default: this checkout's zoo/cpg-thesis)")
+    ap.add_argument("--checkpoint", default=None, help="also sweep a learned policy's torque scale")
+    ap.add_argument("--scales", type=float, nargs="*", default=default_scales(),
+                    help="multiples of the optimized position gain (and of the learned policy's torque scale)")
+    add_episode_flags(ap, [10.0, 15.0, 20.0, 25.0], seeds=3)
+    ap.add_argument("--quick", action="store_true", help="3 scales, 1 omega, 1 seed, 300 steps")
+    ap.add_argument("--out", default="runs/sensitivity", help="the study's folder")
+    ap.add_argument("--replot", action="store_true", help="redraw sensitivity.png from OUT/sensitivity.csv")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
     from cpgbench import plots
     from cpgbench.evaluator import write_csv
-    from cpgbench.executor import EXECUTORS, make_executor
+    from cpgbench.executor import make_executor
     from cpgbench.io import atomic_write_json, provenance, repo_relative
-    from cpgbench.sensitivity import default_scales, summarize, sweep
+    from cpgbench.sensitivity import summarize, sweep
 
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--cpg", default=os.path.normpath(DEFAULT_CPG))
-    ap.add_argument("--checkpoint", default=None, help="also sweep a learned policy's torque scale")
-    ap.add_argument("--scales", type=float, nargs="*", default=default_scales())
-    ap.add_argument("--omegas", type=float, nargs="*", default=[10.0, 15.0, 20.0, 25.0])
-    ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--executor", choices=EXECUTORS, default="local")
-    ap.add_argument("--quick", action="store_true", help="3 scales, 1 omega, 1 seed, 300 steps")
-    ap.add_argument("--out", default="runs/sensitivity")
-    ap.add_argument("--replot", action="store_true", help="redraw sensitivity.png from OUT/sensitivity.csv")
-    a = ap.parse_args()
+    a = make_parser().parse_args(argv)
     if a.replot:
         from cpgbench.evaluator import read_csv
 
@@ -46,7 +47,7 @@ def main() -> None:
         return
     if a.quick:
         a.scales, a.omegas, a.seeds, a.steps = [0.3, 1.0, 3.0], a.omegas[:1], 1, 300
-    ctrls = [load_controller("cpg", a.cpg)]
+    ctrls = [load_controller("cpg", a.cpg or os.path.normpath(DEFAULT_CPG))]
     if a.checkpoint:
         ctrls.append(load_controller("learned", a.checkpoint, env_id=ctrls[0].env_id))
     os.makedirs(a.out, exist_ok=True)
@@ -76,5 +77,10 @@ def main() -> None:
     print(f"wrote {a.out}/sensitivity.csv, sensitivity.png, summary.json")
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

@@ -14,8 +14,7 @@ import os
 import shlex
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import run
 
 DEFAULT_OUT = "runs/cpg-{env}-{form}-s{seed}"
 FORM_WORDS = {
@@ -118,13 +117,13 @@ def footer(res: dict, out: str) -> str:
     lines += [f"  {os.path.join(out, f)}" for f in RUN_FILES if os.path.exists(os.path.join(out, f))]
     lines += ["next:",
               f"  python scripts/evaluate.py --controller cpg --cpg {cpg} --seeds 3 --out {q('eval')}",
-              f"  python scripts/report.py --cpg {cpg} --seeds 3 --out {q('report')}",
+              f"  python scripts/report.py --cpgs {cpg} --seeds 3 --out {q('report')}",
               f"  python scripts/gain_sensitivity.py --cpg {cpg} --out {q('sensitivity')}"]
     return "\n".join(lines)
 
 
-def resume_command(out: str) -> str:
-    args = sys.argv[1:]
+def resume_command(out: str, argv: list[str] | None = None) -> str:
+    args = list(sys.argv[1:] if argv is None else argv)
     if not any(x == "--out" or x.startswith("--out=") for x in args):
         args += ["--out", out]
     if "--resume" not in args:
@@ -132,10 +131,10 @@ def resume_command(out: str) -> str:
     return " ".join(shlex.quote(x) for x in ["python", "scripts/optimize_cpg.py", *args])
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     from baselines.optimize import optimize
 
-    a = make_parser().parse_args()
+    a = make_parser().parse_args(argv)
     cfg, out = build(a)
     print(header(cfg, out, a), flush=True)
     try:
@@ -143,11 +142,16 @@ def main() -> None:
                        ray_address=a.ray_address)
     except KeyboardInterrupt:
         if os.path.exists(os.path.join(out, "config.json")):
-            print(f"\nthe finished generations are kept in {out}; continue with:\n  {resume_command(out)}",
+            print(f"\nthe finished generations are kept in {out}; continue with:\n  {resume_command(out, argv)}",
                   file=sys.stderr)
         raise
     print(footer(res, out))
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

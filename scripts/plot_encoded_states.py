@@ -6,13 +6,22 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import load_controller, run  # noqa: E402
+from cpgbench_scripts._cli import HelpFormatter, load_controller, run
 
 
-def main() -> None:
+def make_parser() -> argparse.ArgumentParser:
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--checkpoint", required=True, help="a CVAE or VAE policy's checkpoint.pt")
+    ap.add_argument("--omega", type=float, default=10.0, help="commanded omega (rad/s)")
+    ap.add_argument("--steps", type=int, default=500, help="control steps of the episode (0.0165 s each)")
+    ap.add_argument("--reset-seed", type=int, default=0, help="the episode's reset seed")
+    ap.add_argument("--out", required=True, help="the figures' folder")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
     import numpy as np
 
     from cpgbench import plots
@@ -21,19 +30,13 @@ def main() -> None:
     from cpgbench.robots import CONTROL_DT as DT
     from learned.analysis import encoded_rotation
 
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--checkpoint", required=True)
-    ap.add_argument("--omega", type=float, default=10.0)
-    ap.add_argument("--steps", type=int, default=500)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
+    a = make_parser().parse_args(argv)
     ctrl = load_controller("learned", a.checkpoint)
     if ctrl.agent.rep is None:
         from cpgbench.errors import CpgbenchError
 
         raise CpgbenchError(f"{a.checkpoint} is an MLP policy: it has no encoded state")
-    m = encoded_rotation(ctrl, a.omega, a.steps, a.seed)
+    m = encoded_rotation(ctrl, a.omega, a.steps, a.reset_seed)
     S, r0 = m.pop("states"), ctrl.cfg.r0
     x, y = S[:, 0::2], S[:, 1::2]
     rel = np.array(m["mean_rel_radius_error"])  # per pair, measured by encoded_rotation
@@ -67,5 +70,10 @@ def main() -> None:
           f"{metrics['cycle_frequency']:.2f}")
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

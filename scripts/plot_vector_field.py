@@ -6,23 +6,32 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import HelpFormatter, run
 
 
-def main() -> None:
+def make_parser() -> argparse.ArgumentParser:
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--form", choices=["thesis", "angular"], default="thesis",
+                    help="Eq. 2.1 as printed (turns at omega / r0) or in its angular form (turns at omega)")
+    ap.add_argument("--out", default="runs/figures", help="the figures' folder")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
     from cpgbench.plots import vector_field_figures
 
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--form", choices=["thesis", "angular"], default="thesis")
-    ap.add_argument("--out", default="runs/figures")
-    a = ap.parse_args()
+    a = make_parser().parse_args(argv)
     os.makedirs(a.out, exist_ok=True)
     for p in vector_field_figures(a.out, a.form):
         print(f"wrote {p}")
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

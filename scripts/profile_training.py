@@ -3,17 +3,14 @@
 (env stepping, the networks at collection time, the rest of collection; the update's forward + loss, backward,
 optimizer step, gradient clipping).  cProfile's own overhead inflates the Python-heavy parts a little.
 
-  python scripts/profile_training.py --variant cvae --recipe clock --timesteps 20480 --out DIR
+  python scripts/profile_training.py --variant cvae --recipe clock --timesteps 20480 --json FILE
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import HelpFormatter, run
 
 # phase -> (file suffix, function name[, caller's file suffix, caller's name]): the function's cumulative time,
 # counting only the calls made by that caller where one is given (the encoder runs in the update too)
@@ -45,7 +42,19 @@ def cumulative(stats, suffix: str, name: str, caller_suffix: str | None = None,
     return total
 
 
-def main() -> None:
+def make_parser() -> argparse.ArgumentParser:
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--env", default="AntBulletEnv-v0", help="the robot")
+    ap.add_argument("--variant", choices=("cvae", "vae", "mlp"), default="cvae", help="representation model")
+    ap.add_argument("--recipe", default="clock", help="training recipe (docs/recipes.md)")
+    ap.add_argument("--timesteps", type=int, default=20480, help="env steps profiled")
+    ap.add_argument("--workers", type=int, default=2, help="env worker processes (0: in this process)")
+    ap.add_argument("--json", default=None, metavar="FILE", help="also write the breakdown to this JSON file")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
     import cProfile
     import pstats
     import tempfile
@@ -54,14 +63,7 @@ def main() -> None:
     from learned.config import table_defaults
     from learned.trainer import Trainer
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--env", default="AntBulletEnv-v0")
-    ap.add_argument("--variant", choices=("cvae", "vae", "mlp"), default="cvae")
-    ap.add_argument("--recipe", default="clock")
-    ap.add_argument("--timesteps", type=int, default=20480)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", default=None, help="write the breakdown as JSON here")
-    a = ap.parse_args()
+    a = make_parser().parse_args(argv)
     omegas = {} if a.variant == "mlp" else {"omegas": (10.0, 25.0)}
     cfg = table_defaults(a.env, a.variant, recipe=a.recipe, timesteps=a.timesteps, workers=a.workers,
                          checkpoint_every=10**6, **omegas)
@@ -85,9 +87,14 @@ def main() -> None:
         us = t[k] / cfg.timesteps * 1e6
         rows.append({"phase": k, "seconds": t[k], "us_per_step": us, "share": t[k] / total})
         print(f"  {k:<52} {us:8.0f} us/step {100 * t[k] / total:6.1f} %")
-    if a.out:
-        atomic_write_json(a.out, {"command": argv_line(), "config": cfg.to_dict(), "phases": rows})
+    if a.json:
+        atomic_write_json(a.json, {"command": argv_line(), "config": cfg.to_dict(), "phases": rows})
+
+
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
 
 
 if __name__ == "__main__":
-    run(main)
+    cli()

@@ -6,35 +6,46 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import load_controller, progress_bar, run  # noqa: E402
+from cpgbench_scripts._cli import (
+    HelpFormatter,
+    add_episode_flags,
+    add_video_flags,
+    check_video_flags,
+    load_controller,
+    progress_bar,
+    record_videos,
+    run,
+)
 
 
-def main() -> None:
+def make_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--cpgs", nargs="+", action="extend", default=[], metavar="FILE", help="CPGs' cpg.json files")
+    ap.add_argument("--checkpoints", nargs="+", action="extend", default=[], metavar="FILE",
+                    help="learned policies' checkpoint.pt files (each named by its folder)")
+    add_episode_flags(ap, [10.0, 15.0, 20.0, 25.0], seeds=3)
+    ap.add_argument("--out", default="runs/report", help="the report's folder")
+    add_video_flags(ap)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
     from cpgbench.evaluator import evaluate, write_csv
-    from cpgbench.executor import EXECUTORS, make_executor
+    from cpgbench.executor import make_executor
     from cpgbench.io import repo_relative
     from cpgbench.report import build_report
 
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--cpg", action="append", default=[])
-    ap.add_argument("--checkpoint", action="append", default=[])
-    ap.add_argument("--omegas", type=float, nargs="*", default=[10.0, 15.0, 20.0, 25.0])
-    ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--executor", choices=EXECUTORS, default="local")
-    ap.add_argument("--out", default="runs/report")
-    a = ap.parse_args()
-    if not a.cpg and not a.checkpoint:
+    a = make_parser().parse_args(argv)
+    check_video_flags(a)
+    if not a.cpgs and not a.checkpoints:
         from cpgbench.errors import CpgbenchError
 
-        raise CpgbenchError("give at least one --cpg FILE or --checkpoint FILE")
+        raise CpgbenchError("give at least one --cpgs FILE or --checkpoints FILE")
     # a learned policy is named by its folder (zoo/ant-cvae-clock -> ant-cvae-clock): variants repeat
-    ctrls = [load_controller("cpg", p) for p in a.cpg] + [
-        load_controller("learned", p, name=os.path.basename(os.path.dirname(os.path.abspath(p)))) for p in a.checkpoint]
+    ctrls = [load_controller("cpg", p) for p in a.cpgs] + [
+        load_controller("learned", p, name=os.path.basename(os.path.dirname(os.path.abspath(p))))
+        for p in a.checkpoints]
     names = {}
     for c in ctrls:
         base, k = c.name, 2
@@ -62,8 +73,16 @@ def main() -> None:
             entries[c.name] = {"describe": describe, "records": recs, "trained": trained, "control": c.control}
             write_csv(recs, os.path.join(a.out, f"eval_{c.name}.csv"))
     build_report(entries, a.out)
+    videos = record_videos(ctrls, a, a.out)
     print(open(os.path.join(a.out, "report.md")).read())
+    for v in videos:
+        print(f"wrote {v}")
+
+
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
 
 
 if __name__ == "__main__":
-    run(main)
+    cli()

@@ -8,11 +8,9 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import sys
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import HelpFormatter, run
 
 
 def _env():
@@ -22,12 +20,16 @@ def _env():
     return gymnasium.make("AntBulletEnv-v0")
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+def make_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--timesteps", type=int, default=1_000_000, help="training steps")
     ap.add_argument("--seed", type=int, default=0, help="training seed")
     ap.add_argument("--out", default="runs/sb3-ppo-s{seed}", help="the run's folder ({seed}: the training seed)")
-    a = ap.parse_args()
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
+    a = make_parser().parse_args(argv)
     a.out = a.out.format(seed=a.seed)
     try:
         import numpy as np
@@ -66,5 +68,10 @@ def main() -> None:
           f"{rows[-1]['wall_s']:.0f} s")
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

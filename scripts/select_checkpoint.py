@@ -7,7 +7,7 @@ held-out verdict), selection.png and each check's eval CSV.  With ``--stages K``
 one stage's reset seeds are checked on the next stage's, and the rule looks at every stage (default 2 stages).
 
   python scripts/select_checkpoint.py --run runs/a --out runs/select-a     # the last 6 kept checkpoints
-  python scripts/select_checkpoint.py --checkpoint runs/a/checkpoints/step-*.pt --name a --out runs/select-a
+  python scripts/select_checkpoint.py --checkpoints runs/a/checkpoints/step-*.pt --name a --out runs/select-a
 """
 
 from __future__ import annotations
@@ -15,10 +15,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import default_omegas, load_controller, run  # noqa: E402
+from cpgbench_scripts._cli import HelpFormatter, add_episode_flags, default_omegas, load_controller, run
 
 
 def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, ex, out: str) -> dict:
@@ -45,14 +43,47 @@ def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, 
     return res
 
 
-def main() -> None:
+def make_parser() -> argparse.ArgumentParser:
+    from learned.analysis import Criteria
+    from learned.selection import DEFAULT_CANDIDATES
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--run", default=None, help="a run folder: the candidates are its last --last kept checkpoints")
+    src.add_argument("--checkpoints", nargs="+", action="extend", metavar="FILE",
+                     help="the candidates (any order; sorted by steps)")
+    ap.add_argument("--last", type=int, default=DEFAULT_CANDIDATES,
+                    help="with --run: how many of the last kept checkpoints are candidates")
+    ap.add_argument("--name", default=None, help="the run's name, prefix of each candidate's label "
+                                                 "(default: the folder above checkpoints/)")
+    add_episode_flags(ap, default_omegas(), seeds=2)  # --seeds: the selection reset seeds of each stage
+    ap.add_argument("--stages", type=int, default=2,
+                    help="selection stages of SEEDS reset seeds each: stage k checks, on reset seeds k*SEEDS .. "
+                         "(k+1)*SEEDS-1, the candidates that passed every earlier stage; the rule then looks at "
+                         "all of them (2: reset seeds 0 .. 2*SEEDS-1, the default procedure; 1: choose on "
+                         "the first stage alone)")
+    ap.add_argument("--heldout-first-seed", type=int, default=None,
+                    help="first held-out reset seed (default: SEEDS*STAGES, the first one not used for the choice)")
+    ap.add_argument("--heldout-seeds", type=int, default=None, help="held-out reset seeds per omega (default SEEDS)")
+    ap.add_argument("--min-progress", type=float, default=Criteria.min_progress,
+                    help="walks: progress return per episode at least this")
+    ap.add_argument("--min-slope", type=float, default=Criteria.min_slope,
+                    help="modulates: observed gait frequency against the cycle frequency, slope at least this")
+    ap.add_argument("--resume", action="store_true", help="reuse the candidate checks already in OUT/candidates")
+    ap.add_argument("--candidates-only", action="store_true",
+                    help="check the candidates (into OUT/candidates) and stop: no choice yet, e.g. while the run "
+                         "still trains; a later --resume reuses them")
+    ap.add_argument("--out", required=True, help="the selection's folder")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
     from cpgbench.errors import CpgbenchError
-    from cpgbench.executor import EXECUTORS, make_executor
+    from cpgbench.executor import make_executor
     from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
     from learned.analysis import Criteria
     from learned.checks import markdown
     from learned.selection import (
-        DEFAULT_CANDIDATES,
         RULE,
         choose,
         kept_candidates,
@@ -61,36 +92,7 @@ def main() -> None:
         summary_row,
     )
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    src = ap.add_mutually_exclusive_group(required=True)
-    src.add_argument("--run", default=None, help="a run folder: the candidates are its last --last kept checkpoints")
-    src.add_argument("--checkpoint", nargs="+", help="the candidates (any order; sorted by steps)")
-    ap.add_argument("--last", type=int, default=DEFAULT_CANDIDATES,
-                    help=f"with --run: how many of the last kept checkpoints are candidates (default "
-                         f"{DEFAULT_CANDIDATES})")
-    ap.add_argument("--name", default=None, help="the run's name, prefix of each candidate's label "
-                                                 "(default: the folder above checkpoints/)")
-    ap.add_argument("--omegas", type=float, nargs="*", default=default_omegas())
-    ap.add_argument("--seeds", type=int, default=2, help="selection reset seeds per omega: 0 .. SEEDS-1")
-    ap.add_argument("--stages", type=int, default=2,
-                    help="selection stages of SEEDS reset seeds each: stage k checks, on reset seeds k*SEEDS .. "
-                         "(k+1)*SEEDS-1, the candidates that passed every earlier stage; the rule then looks at "
-                         "all of them (default 2: reset seeds 0 .. 2*SEEDS-1, the default procedure; 1: choose on "
-                         "the first stage alone)")
-    ap.add_argument("--heldout-first-seed", type=int, default=None,
-                    help="first held-out reset seed (default: SEEDS*STAGES, the first one not used for the choice)")
-    ap.add_argument("--heldout-seeds", type=int, default=None, help="held-out reset seeds per omega (default SEEDS)")
-    ap.add_argument("--steps", type=int, default=1000)
-    ap.add_argument("--min-progress", type=float, default=Criteria.min_progress)
-    ap.add_argument("--min-slope", type=float, default=Criteria.min_slope)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--executor", choices=EXECUTORS, default="local")
-    ap.add_argument("--resume", action="store_true", help="reuse the candidate checks already in OUT/candidates")
-    ap.add_argument("--candidates-only", action="store_true",
-                    help="check the candidates (into OUT/candidates) and stop: no choice yet, e.g. while the run "
-                         "still trains; a later --resume reuses them")
-    ap.add_argument("--out", required=True)
-    a = ap.parse_args()
+    a = make_parser().parse_args(argv)
     n_sel = a.seeds * a.stages  # selection reset seeds 0 .. n_sel - 1
     h_first = n_sel if a.heldout_first_seed is None else a.heldout_first_seed
     h_seeds = a.seeds if a.heldout_seeds is None else a.heldout_seeds
@@ -101,10 +103,10 @@ def main() -> None:
         raise CpgbenchError(f"--heldout-first-seed {h_first} overlaps the selection reset seeds 0-{n_sel - 1}")
     crit = Criteria(min_progress=a.min_progress, min_slope=a.min_slope)
     if a.run is not None:
-        a.checkpoint = kept_candidates(a.run, a.last)
-    ctrls = sorted(((load_controller("learned", p), p) for p in a.checkpoint),  # a bad file fails before any work
+        a.checkpoints = kept_candidates(a.run, a.last)
+    ctrls = sorted(((load_controller("learned", p), p) for p in a.checkpoints),  # a bad file fails before any work
                    key=lambda cp: cp[0].timesteps)
-    name = a.name or os.path.basename(os.path.dirname(os.path.dirname(os.path.abspath(a.checkpoint[0]))))
+    name = a.name or os.path.basename(os.path.dirname(os.path.dirname(os.path.abspath(a.checkpoints[0]))))
     labels = [f"{name}-{c.timesteps / 1e6:.3f}M" for c, _ in ctrls]
     if len(set(labels)) != len(labels):
         raise CpgbenchError("two candidates have the same number of training steps")
@@ -156,5 +158,10 @@ def main() -> None:
     print(md)
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

@@ -8,13 +8,24 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import HelpFormatter, run
 
 
-def main() -> None:
+def make_parser() -> argparse.ArgumentParser:
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap.add_argument("--run", required=True, help="the training run's --out folder")
+    ap.add_argument("--checkpoint", default=None,
+                    help="the checkpoint to ship (default RUN/checkpoint.pt, the last; e.g. the one "
+                         "select_checkpoint.py chose from RUN/checkpoints/)")
+    ap.add_argument("--name", required=True, help="the zoo entry's name (its folder in --zoo)")
+    ap.add_argument("--zoo", default=None, help="the zoo folder (default: this checkout's zoo/)")
+    ap.add_argument("--note", default="", help="a sentence for the entry's provenance")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
     import json
 
     from cpgbench.errors import CpgbenchError
@@ -24,17 +35,8 @@ def main() -> None:
     from learned.config import TrainConfig
     from learned.trainer import plot_progress
 
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--run", required=True, help="the training run's --out folder")
-    ap.add_argument("--checkpoint", default=None,
-                    help="the checkpoint to ship (default RUN/checkpoint.pt, the last; e.g. the one "
-                         "select_checkpoint.py chose from RUN/checkpoints/)")
-    ap.add_argument("--name", required=True)
-    ap.add_argument("--zoo", default=os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo"),
-                    help="the zoo folder (default: the repo's zoo/)")
-    ap.add_argument("--note", default="")
-    a = ap.parse_args()
-    dst = os.path.join(a.zoo, a.name)
+    a = make_parser().parse_args(argv)
+    dst = os.path.join(a.zoo or os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo"), a.name)
     os.makedirs(dst, exist_ok=True)
     ck = export_checkpoint(a.checkpoint or os.path.join(a.run, "checkpoint.pt"), os.path.join(dst, "checkpoint.pt"))
     log = os.path.join(a.run, "progress.csv")
@@ -72,5 +74,10 @@ def main() -> None:
     print(json.dumps(prov, indent=2))
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

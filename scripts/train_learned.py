@@ -5,10 +5,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import run
 
 # TrainConfig fields set one to one by a flag of the same name (dashes for underscores)
 PLAIN_FIELDS = ("sigma_o", "r0", "lr", "num_envs", "n_steps", "minibatches", "epochs", "clip", "gae_lambda", "gamma",
@@ -25,7 +23,7 @@ class _Help(argparse.ArgumentDefaultsHelpFormatter):
         return action.help if action.default is None else super()._get_help_string(action)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def make_parser() -> argparse.ArgumentParser:
     from cpgbench.envs import SUPPORTED_ENVS
     from learned.config import DEFAULT_RECIPE, SCRIPT_RECIPES, VARIANTS, TrainConfig
 
@@ -35,15 +33,17 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--variant", choices=VARIANTS, default=d.variant, help="representation model (mlp: plain PPO)")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--omegas", type=float, nargs="*", default=None,
-                   help=f"discrete uniform p(omega) (default: {' '.join(f'{w:g}' for w in d.omegas)})")
+                   help="discrete uniform p(omega) (default: 10 15 20 25 with clock-gain4, else "
+                        f"{' '.join(f'{w:g}' for w in d.omegas)})")
     g.add_argument("--omega-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                    help="continuous uniform p(omega) over [LO, HI]")
     ap.add_argument("--recipe", choices=SCRIPT_RECIPES, default=DEFAULT_RECIPE,
-                    help="thesis: as printed (Table 4.2); clock: see README 'The learned family'; clock-fixed: "
-                         "clock, 2e6 steps, ramp over 15-45 %% of the run, the CVAE policy's encoding at the top "
-                         "trained omega, every third checkpoint kept (README 'The default procedure'); clock-gain: "
-                         "clock-fixed with the clock-decoding term at 1 (README 'Decoding the clock')")
-    ap.add_argument("--timesteps", type=int, default=None, help="default: Table 4.2 (2e6 with clock-fixed, clock-gain)")
+                    help="thesis: as printed (Table 4.2); clock: the explicit clock, the angular form and the ramped "
+                         "intrinsic term; clock-fixed: clock, 2e6 steps, ramp over 15-45 %% of the run, the CVAE "
+                         "policy's encoding at the top trained omega, every third checkpoint kept; clock-gain: "
+                         "clock-fixed with the clock-decoding term at 1; clock-gain4: clock-gain over p(omega) = "
+                         "{10, 15, 20, 25} (docs/recipes.md)")
+    ap.add_argument("--timesteps", type=int, default=None, help="default: Table 4.2 (2e6 with the presets)")
     ap.add_argument("--beta", type=float, default=None,
                     help="intrinsic reward coefficient; default: Table 4.2 with --recipe thesis, 1.0 (on the "
                          "normalized term) otherwise")
@@ -55,11 +55,11 @@ def build_parser() -> argparse.ArgumentParser:
                          "angular otherwise)")
     ap.add_argument("--warmup", type=float, nargs=2, default=None, metavar=("START", "END"),
                     help="clock recipe: ramp the intrinsic term in over these fractions of the run (END <= START: no "
-                         f"ramp; default {d.warmup_start} {d.warmup_end}, 0.15 0.45 with clock-fixed, clock-gain)")
+                         f"ramp; default {d.warmup_start} {d.warmup_end}, 0.15 0.45 with the presets)")
     ap.add_argument("--policy-omega-fixed", type=float, default=None, metavar="W",
                     help="CVAE, clock recipe: condition the encoding the policy is given on W at every omega, in "
                          "training and evaluation (the clock, rewards and ELBO keep omega; 0 = off, the default; "
-                         "clock-fixed, clock-gain: the top trained omega)")
+                         "the presets: the top trained omega)")
     ap.add_argument("--clock-decode", type=float, default=None, metavar="COEF",
                     help="clock recipe: also pay COEF x the ramp x how much better the clock's state decodes the "
                          "next observation than omega alone does (0 = off, the default; clock-gain: 1)")
@@ -93,7 +93,7 @@ def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
                     help="also keep a copy of every Nth update's checkpoint and of the last one in "
                          "OUT/checkpoints/step-<timesteps>.pt, to choose from afterwards "
                          "(scripts/select_checkpoint.py); a multiple of --checkpoint-every; 0 = keep only the last "
-                         "(the default; clock-fixed, clock-gain: 3 x --checkpoint-every)")
+                         "(the default; the presets: 3 x --checkpoint-every)")
     ap.add_argument("--seed", type=int, default=d.seed, metavar="S", help="training seed")
     ap.add_argument("--train-seeds", type=int, nargs="+", default=None, metavar="S",
                     help="train one run per training seed in parallel on --executor, into OUT/seed<k>, and "
@@ -101,7 +101,7 @@ def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
     ap.add_argument("--executor", choices=["serial", "local", "ray"], default="local",
                     help="runs --train-seeds on")
     ap.add_argument("--ray-address", default=None, help="with --executor ray: the cluster to join (default: local)")
-    ap.add_argument("--parallel", type=int, default=2, help="seeds trained at once (with --train-seeds)")
+    ap.add_argument("--parallel-seeds", type=int, default=2, help="with --train-seeds: runs trained at once")
     ap.add_argument("--out", default=None, help="the run's folder (default: runs/<env>-<variant>-s<seed>)")
     ap.add_argument("--resume", action="store_true",
                     help="continue OUT/checkpoint.pt; a new --timesteps extends the budget (recorded in "
@@ -125,11 +125,22 @@ def config_from_args(a: argparse.Namespace):
     return table_defaults(a.env, a.variant, a.recipe, **over)
 
 
-def main() -> None:
+def header(cfg, recipe: str, out: str, resume: bool) -> str:
+    """The run's first line: what trains, with which form of Eq. 2.1 (the CPG's default differs), and where."""
+    form = ("thesis form (as printed: the cycle turns at omega / r0)" if cfg.oscillator == "thesis" else
+            "angular form (the cycle turns at omega; the CPG's default is the thesis form)")
+    dist = (f"U({cfg.omega_range[0]:g}, {cfg.omega_range[1]:g})" if cfg.omega_range is not None
+            else "{" + ", ".join(f"{w:g}" for w in cfg.omegas) + "}")
+    what = "plain PPO (MLP)" if cfg.variant == "mlp" else f"PPO + {cfg.variant.upper()}, recipe {recipe}"
+    return (f"{what} on {cfg.env_id}, Eq. 2.1 in its {form}\n"
+            f"{cfg.timesteps:,} steps, p(omega) = {dist}, seed {cfg.seed}; {'resuming' if resume else 'writing'} {out}")
+
+
+def main(argv: list[str] | None = None) -> None:
     from learned.config import PRESETS
     from learned.trainer import check_keep_every, train
 
-    a = build_parser().parse_args()
+    a = make_parser().parse_args(argv)
     cfg = config_from_args(a)
     if a.keep_every is None:
         keep = PRESETS[a.recipe].keep_checkpoints if a.recipe in PRESETS and a.variant != "mlp" else 0
@@ -140,17 +151,23 @@ def main() -> None:
         from cpgbench.executor import make_executor
         from learned.multiseed import train_seeds
 
-        with make_executor(a.executor, a.parallel, a.ray_address) as ex:
+        with make_executor(a.executor, a.parallel_seeds, a.ray_address) as ex:
             summ = train_seeds(cfg, a.train_seeds, out, ex, eval_omegas=[10.0 + 2.5 * i for i in range(7)],
                                keep_every=a.keep_every)
         for k, (m, h) in summ["mean_ci95"].items():
             print(f"{k:>24}: {m:.3f} ± {h:.3f} (95 % CI over {len(a.train_seeds)} seeds)")
         print(f"wrote {os.path.join(out, 'seeds_summary.json')}")
         return
+    print(header(cfg, a.recipe, out, a.resume), flush=True)
     last = train(cfg, out, resume=a.resume, keep_every=a.keep_every)
     print(f"done: {last.get('timesteps')} steps, mean return {last.get('ep_return', float('nan')):.1f}; "
           f"wrote {os.path.join(out, 'checkpoint.pt')}")
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

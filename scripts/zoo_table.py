@@ -15,8 +15,7 @@ import json
 import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import HelpFormatter, run
 
 ZOO = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo")
 BEGIN, END = "<!-- zoo-table -->", "<!-- /zoo-table -->"
@@ -110,16 +109,21 @@ def table() -> str:
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows]) + "\n"
 
 
-def main() -> None:
-    from cpgbench.errors import CpgbenchError
-    from cpgbench.io import atomic_write_text
+def make_parser() -> argparse.ArgumentParser:
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--write", action="store_true", help="update zoo/README.md in place")
     mode.add_argument("--check", action="store_true",
                       help="exit 1 when zoo/README.md's table differs from the one computed from the entries")
-    a = ap.parse_args()
+    return ap
+
+
+def main(argv: list[str] | None = None) -> None:
+    from cpgbench.errors import CpgbenchError
+    from cpgbench.io import atomic_write_text
+
+    a = make_parser().parse_args(argv)
     t = table()
     path = os.path.join(ZOO, "README.md")
     text = open(path).read()
@@ -138,5 +142,10 @@ def main() -> None:
         print(f"wrote {os.path.relpath(path)}")
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

@@ -540,12 +540,9 @@ def test_tiny_runs_train_the_recorded_weights(tmp_path, recipe):
 
 
 def test_train_learned_flags_have_help_with_defaults_and_reach_every_ppo_setting():
-    import importlib.util
+    from cpgbench_scripts import train_learned as tl
 
-    spec = importlib.util.spec_from_file_location("train_learned", os.path.join(ROOT, "scripts", "train_learned.py"))
-    tl = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tl)
-    ap = tl.build_parser()
+    ap = tl.make_parser()
     actions = [a for a in ap._actions if a.dest != "help"]
     assert all(a.help for a in actions)
     text = ap.format_help().lower()
@@ -559,7 +556,7 @@ def test_train_learned_flags_have_help_with_defaults_and_reach_every_ppo_setting
                                              "--clock-decode", "0.5", "--seed", "3"]))
     assert cfg == table_defaults("AntBulletEnv-v0", "cvae", "clock-gain", gae_lambda=0.9, hidden=64, seed=3,
                                  clock_decode=ClockDecodeConfig(coef=0.5))
-    assert tl.config_from_args(ap.parse_args([])) == table_defaults("AntBulletEnv-v0", "cvae", "clock-fixed")
+    assert tl.config_from_args(ap.parse_args([])) == table_defaults("AntBulletEnv-v0", "cvae", "clock-gain4")
 
 
 def test_a_fresh_run_never_replaces_another(tmp_path):

@@ -2,15 +2,14 @@
 writes a byte, names its run, reports what it wrote and what to run next, and records the executor that ran."""
 
 import argparse
-import importlib.util
 import json
 import os
 import shlex
-import subprocess
 import sys
 from dataclasses import asdict
 
 import pytest
+from clirun import run_script
 
 from baselines.optimize import OptimizeConfig
 from cpgbench.errors import CpgbenchError
@@ -23,8 +22,7 @@ REFUSAL = "holds a run already: continue it with --resume, or choose another --o
 
 
 def cli(*args, cwd=None):
-    return subprocess.run([sys.executable, SCRIPT, *map(str, args)], capture_output=True, text=True, timeout=300,
-                          cwd=cwd)
+    return run_script("optimize_cpg", *args, cwd=cwd)
 
 
 def error_line(p) -> str:
@@ -55,10 +53,9 @@ def fake_run(folder, **cfg):
 
 
 def load_script():
-    spec = importlib.util.spec_from_file_location("optimize_cpg_script", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from cpgbench_scripts import optimize_cpg
+
+    return optimize_cpg
 
 
 def test_every_flag_has_help_with_its_default_and_no_project_history():
@@ -134,9 +131,9 @@ def test_the_next_commands_use_the_scripts_real_flags():
     cmds = [shlex.split(x) for x in text.split("next:\n", 1)[1].splitlines()]
     assert [c[1] for c in cmds] == ["scripts/evaluate.py", "scripts/report.py", "scripts/gain_sensitivity.py"]
     for c in cmds:
-        assert c[c.index("--cpg") + 1] == "runs/my run/cpg.json"
-        helptext = subprocess.run([sys.executable, os.path.join(ROOT, c[1]), "--help"], capture_output=True,
-                                  text=True, timeout=120).stdout
+        flag = "--cpgs" if "--cpgs" in c else "--cpg"  # report.py takes several
+        assert c[c.index(flag) + 1] == "runs/my run/cpg.json"
+        helptext = run_script(os.path.basename(c[1]), "--help").stdout
         for flag in (x for x in c if x.startswith("--")):
             assert flag in helptext, (c[1], flag)
 

@@ -3,10 +3,10 @@
 import csv
 import json
 import os
-import subprocess
-import sys
 
+import imageio.v2 as imageio
 import pytest
+from clirun import run_script
 
 from baselines.optimize import OptimizeConfig, optimize
 from learned.config import TrainConfig
@@ -17,8 +17,7 @@ pytestmark = pytest.mark.slow
 
 
 def script(name, *args, ok=True):
-    p = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", name), *map(str, args)],
-                       capture_output=True, text=True, timeout=300)
+    p = run_script(name, *args)
     if ok:
         assert p.returncode == 0, p.stderr[-2000:]
     return p
@@ -41,7 +40,9 @@ def header(path):
 
 def test_evaluate_writes_csv_plot_and_gait_diagrams(tiny, tmp_path):
     script("evaluate.py", "--controller", "cpg", "--cpg", tiny / "cpg" / "cpg.json", "--omegas", 10, 17.5,
-           "--seeds", 1, "--steps", 200, "--workers", 0, "--out", tmp_path)
+           "--seeds", 1, "--steps", 200, "--workers", 0, "--out", tmp_path, "--video", "--video-omega", 17.5,
+           "--video-steps", 3)
+    assert len(imageio.mimread(tmp_path / "video_cpg-thesis_omega17.5.mp4", memtest=False)) == 4
     cols = header(tmp_path / "eval.csv")
     for c in ("omega", "cycle_omega", "observed_omega", "progress_return", "mean_abs_torque", "fell",
               "trained_omega", "extrapolated"):
@@ -64,11 +65,15 @@ def test_gain_sensitivity_quick_with_a_torque_controller(tiny, tmp_path):
 
 
 def test_report_and_plots(tiny, tmp_path):
-    script("report.py", "--cpg", tiny / "cpg" / "cpg.json", "--checkpoint", tiny / "cvae" / "checkpoint.pt",
-           "--omegas", 10, 25, "--seeds", 2, "--steps", 120, "--workers", 0, "--out", tmp_path / "rep")
+    p = script("report.py", "--cpgs", tiny / "cpg" / "cpg.json", "--checkpoints", tiny / "cvae" / "checkpoint.pt",
+               "--omegas", 10, 25, "--seeds", 2, "--steps", 120, "--workers", 0, "--out", tmp_path / "rep",
+               "--video", "--video-steps", 5)
     rep = json.loads((tmp_path / "rep" / "report.json").read_text())
     assert set(rep["controllers"]) == {"cpg-thesis", "cvae"}
     assert (tmp_path / "rep" / "report.md").read_text().count("| 10.0 |") == 2
+    for name in ("cpg-thesis", "cvae"):  # the middle omega of (10, 25) is 10; 5 steps + the reset frame
+        video = tmp_path / "rep" / f"video_{name}_omega10.mp4"
+        assert f"wrote {video}" in p.stdout and len(imageio.mimread(video, memtest=False)) == 6
     script("plot_vector_field.py", "--out", tmp_path / "vf")
     assert (tmp_path / "vf" / "vector_field.png").exists() and (tmp_path / "vf" / "omega_alpha.png").exists()
     script("plot_encoded_states.py", "--checkpoint", tiny / "cvae" / "checkpoint.pt", "--omega", 15, "--steps", 60,
@@ -81,7 +86,7 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     # candidates: the tiny run (does nothing) and the shipped fixed-25 policy; on 150-step episodes with the
     # walking bar at 0 the shipped one passes the other bars, so it is chosen and checked on reset seed 1
     zoo = os.path.join(ROOT, "zoo", "ant-cvae-clock-fixed25", "checkpoint.pt")
-    args = ["select_checkpoint.py", "--checkpoint", tiny / "cvae" / "checkpoint.pt", zoo, "--name", "t",
+    args = ["select_checkpoint.py", "--checkpoints", tiny / "cvae" / "checkpoint.pt", zoo, "--name", "t",
             "--omegas", 10, 25, "--seeds", 1, "--steps", 150, "--min-progress", 0, "--workers", 0, "--out", tmp_path]
     # first the candidates alone (as while a run still trains), then the choice, reusing them
     script(*args, "--candidates-only")
@@ -117,10 +122,10 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     (["optimize_cpg.py", "--position-gain", "-1"], "position_gain must be > 0"),
     (["optimize_cpg.py", "--omegas"], "omega list is empty"),
     (["optimize_cpg.py", "--resume", "--out", "{tmp}/definitely-not-a-run"], "no optimizer state"),
-    (["check_runs.py", "--checkpoint", "{tmp}/nope.pt", "--out", "{tmp}/x"], "checkpoint not found"),
-    (["check_runs.py", "--checkpoint", "{tmp}/a.pt", "{tmp}/b.pt", "--label", "a", "--out", "{tmp}/x"],
+    (["check_runs.py", "--checkpoints", "{tmp}/nope.pt", "--out", "{tmp}/x"], "checkpoint not found"),
+    (["check_runs.py", "--checkpoints", "{tmp}/a.pt", "{tmp}/b.pt", "--label", "a", "--out", "{tmp}/x"],
      "1 labels for 2 checkpoints"),
-    (["check_runs.py", "--checkpoint", "{tmp}/a.pt", "{tmp}/b.pt", "--group", "g", "--out", "{tmp}/x"],
+    (["check_runs.py", "--checkpoints", "{tmp}/a.pt", "{tmp}/b.pt", "--group", "g", "--out", "{tmp}/x"],
      "1 groups for 2 checkpoints"),
     (["train_learned.py", "--warmup", "0.5", "2"], "warmup fractions"),
     (["train_learned.py", "--recipe", "thesis", "--clock-decode", "1", "--out", "{tmp}/x"],
@@ -128,14 +133,17 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     (["train_learned.py", "--keep-every", "15", "--out", "{tmp}/x"], "multiple of --checkpoint-every"),
     (["train_learned.py", "--keep-every", "15", "--train-seeds", "0", "1", "--out", "{tmp}/x"],
      "multiple of --checkpoint-every"),
-    (["select_checkpoint.py", "--checkpoint", "{tmp}/a.pt", "--stages", "1", "--heldout-first-seed", "1",
+    (["select_checkpoint.py", "--checkpoints", "{tmp}/a.pt", "--stages", "1", "--heldout-first-seed", "1",
       "--out", "{tmp}/x"], "overlaps the selection reset seeds 0-1"),
-    (["select_checkpoint.py", "--checkpoint", "{tmp}/a.pt", "--heldout-first-seed", "3", "--out", "{tmp}/x"],
+    (["select_checkpoint.py", "--checkpoints", "{tmp}/a.pt", "--heldout-first-seed", "3", "--out", "{tmp}/x"],
      "overlaps the selection reset seeds 0-3"),  # two stages by default
     (["select_checkpoint.py", "--run", "{tmp}/nope", "--out", "{tmp}/x"], "kept no checkpoints"),
-    (["select_checkpoint.py", "--checkpoint", "{tmp}/a.pt", "--stages", "2", "--heldout-first-seed", "3",
+    (["report.py", "--out", "{tmp}/x"], "give at least one --cpgs FILE or --checkpoints FILE"),
+    (["evaluate.py", "--controller", "cpg", "--cpg", "{tmp}/a.json", "--video", "--video-steps", "0",
+      "--out", "{tmp}/x"], "--video-steps must be >= 1"),
+    (["select_checkpoint.py", "--checkpoints", "{tmp}/a.pt", "--stages", "2", "--heldout-first-seed", "3",
       "--out", "{tmp}/x"], "overlaps the selection reset seeds 0-3"),
-    (["select_checkpoint.py", "--checkpoint", "{tmp}/nope.pt", "--out", "{tmp}/x"], "checkpoint not found"),
+    (["select_checkpoint.py", "--checkpoints", "{tmp}/nope.pt", "--out", "{tmp}/x"], "checkpoint not found"),
 ])
 def test_bad_input_gets_one_line_errors(args, message, tmp_path):
     p = script(*(a.replace("{tmp}", str(tmp_path)) for a in args), ok=False)
@@ -181,17 +189,23 @@ def test_ship_policy_ships_the_last_or_a_kept_checkpoint(tmp_path):
     assert p.returncode == 2 and "no progress.csv" in p.stderr and "Traceback" not in p.stderr
 
 
-def test_train_learned_default_is_the_clock_fixed_procedure(tmp_path):
-    """No --recipe: the clock recipe, the CVAE policy's encoding at the top trained omega, every third checkpoint
-    kept, and select_checkpoint.py --run takes the last kept ones as candidates."""
+def test_train_learned_default_is_the_clock_gain_procedure_over_four_omegas(tmp_path):
+    """No --recipe: the clock recipe over p(omega) = {10, 15, 20, 25} with the clock-decoding gain, the CVAE
+    policy's encoding at the top trained omega, every third checkpoint kept, and select_checkpoint.py --run takes
+    the last kept ones as candidates; the first line names what trains and the form of Eq. 2.1."""
     import torch
 
     from learned.selection import kept_candidates
 
-    script("train_learned.py", "--timesteps", 384, "--num-envs", 2, "--n-steps", 64, "--checkpoint-every", 1,
-           "--workers", 0, "--out", tmp_path)
+    p = script("train_learned.py", "--timesteps", 384, "--num-envs", 2, "--n-steps", 64, "--checkpoint-every", 1,
+               "--workers", 0, "--out", tmp_path)
+    assert p.stdout.splitlines()[:2] == [
+        "PPO + CVAE, recipe clock-gain4 on AntBulletEnv-v0, Eq. 2.1 in its angular form (the cycle turns at omega; "
+        "the CPG's default is the thesis form)",
+        f"384 steps, p(omega) = {{10, 15, 20, 25}}, seed 0; writing {tmp_path}"]
     cfg = torch.load(tmp_path / "checkpoint.pt", weights_only=True)["config"]
-    assert (cfg["recipe"], cfg["policy_omega_fixed"], cfg["warmup_start"], cfg["warmup_end"]) == (
-        "clock", 25.0, 0.15, 0.45)
+    assert (cfg["recipe"], cfg["omegas"], cfg["policy_omega_fixed"], cfg["warmup_start"], cfg["warmup_end"]) == (
+        "clock", (10.0, 15.0, 20.0, 25.0), 25.0, 0.15, 0.45)
+    assert cfg["clock_decode"]["coef"] == 1.0
     assert sorted(os.listdir(tmp_path / "checkpoints")) == ["step-000000384.pt"]  # the 3rd update = the last
     assert kept_candidates(str(tmp_path)) == [str(tmp_path / "checkpoints" / "step-000000384.pt")]

@@ -1,12 +1,11 @@
 """scripts/record_video.py and the evaluator's per-step hook it renders frames from."""
 
 import os
-import subprocess
-import sys
 
 import imageio.v2 as imageio
 import numpy as np
 import pytest
+from clirun import run_script
 
 from baselines.cpg import load_cpg
 from cpgbench.evaluator import EpisodeTask, run_episode
@@ -16,15 +15,14 @@ CPG = os.path.join(ROOT, "zoo", "cpg-angular", "cpg.json")
 
 
 def record(*args):
-    return subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "record_video.py"), *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+    return run_script("record_video", *args)
 
 
 @pytest.mark.sim
 @pytest.mark.parametrize("ext", ["gif", "mp4"])
 def test_a_short_video_has_one_frame_after_the_reset_and_one_per_step(tmp_path, ext):
     out = tmp_path / f"cpg.{ext}"
-    p = record("--cpg", CPG, "--omega", 20, "--steps", 20, "--seed", 1, "--out", out)
+    p = record("--cpg", CPG, "--omega", 20, "--steps", 20, "--reset-seed", 1, "--out", out)
     assert p.returncode == 0, p.stderr[-2000:]
     assert f"wrote {out}: 21 frames of 320x240" in p.stdout
     if ext == "gif":

@@ -52,9 +52,7 @@ def test_shipped_cvae_still_modulates_its_gait_frequency(path):
 
 def test_zoo_readme_table_is_the_one_computed_from_the_entries():
     """The zoo table is regenerated from the shipped files (scripts/zoo_table.py --write), never typed by hand."""
-    import subprocess
-    import sys
+    from clirun import run_script
 
-    p = subprocess.run([sys.executable, os.path.join(ZOO, "..", "scripts", "zoo_table.py"), "--check"],
-                       capture_output=True, text=True, timeout=120)
+    p = run_script("zoo_table", "--check")
     assert p.returncode == 0, p.stderr[-2000:]

@@ -12,10 +12,8 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "scripts"))  # _cli
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import run
 
 
 def return_at(run_dir: str, at: int) -> tuple[int, float]:
@@ -32,7 +30,7 @@ def return_at(run_dir: str, at: int) -> tuple[int, float]:
     return min(rows, key=lambda r: abs(r[0] - at))
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     from cpgbench.io import argv_line, atomic_write_json
     from cpgbench.stats import mean_ci, permutation_pvalue
 
@@ -41,7 +39,7 @@ def main() -> None:
     ap.add_argument("--reference", nargs="+", required=True)
     ap.add_argument("--at", type=int, default=1_000_000)
     ap.add_argument("--out", default=None, help="also write the table's numbers to this JSON file")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     res = {}
     for name, dirs in (("runs", a.runs), ("reference", a.reference)):
         vals = [return_at(d, a.at) for d in dirs]
@@ -59,5 +57,10 @@ def main() -> None:
         atomic_write_json(a.out, {"command": argv_line(), "at": a.at, **res})
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

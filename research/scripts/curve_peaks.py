@@ -9,14 +9,11 @@ reached full weight.  Reads each run's progress.csv.
 from __future__ import annotations
 
 import argparse
-import os
-import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "scripts"))  # _cli
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import run
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     from cpgbench.io import argv_line, atomic_write_json
     from learned.curves import peak_and_final, read_curve
 
@@ -25,7 +22,7 @@ def main() -> None:
     ap.add_argument("--column", default="ep_progress")
     ap.add_argument("--window", type=int, default=5, help="mean over this many consecutive logged updates")
     ap.add_argument("--out", default=None, help="also write the numbers to this JSON file")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     res = {}
     print(f"{'run':<40} {'peak':>8} {'at':>10} {'weight':>6} {'final':>8} {'at':>10} {'final/peak':>10}")
     for d in a.runs:
@@ -38,5 +35,10 @@ def main() -> None:
                                   "runs": res})
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

@@ -18,12 +18,9 @@ import argparse
 import csv
 import io
 import os
-import sys
 
 import numpy as np
-
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "scripts"))  # _cli
-from _cli import checkpoint_labels, load_controller, progress_bar, run  # noqa: E402
+from cpgbench_scripts._cli import checkpoint_labels, load_controller, progress_bar, run
 
 from learned.checks import fmt as _fmt  # noqa: E402
 
@@ -87,7 +84,7 @@ def plot(rows: list[dict], omegas, path: str) -> None:
     save(fig, path)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     from cpgbench.errors import CpgbenchError, check_omegas
     from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
     from learned.analysis import SHARE_HALF_WIDTH, motion_spectrum
@@ -101,7 +98,7 @@ def main() -> None:
     ap.add_argument("--skip", type=int, default=100, help="steps left out at the start of each episode")
     ap.add_argument("--seed", type=int, default=0, help="the reset seed of every episode")
     ap.add_argument("--out", required=True)
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     labels = checkpoint_labels(a.checkpoint, a.label, a.group)
     groups = a.group if a.group is not None else [""] * len(a.checkpoint)
     a.omegas = check_omegas(a.omegas)
@@ -139,5 +136,10 @@ def main() -> None:
     print(md)
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

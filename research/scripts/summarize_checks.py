@@ -12,10 +12,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "scripts"))  # _cli
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import run
 
 
 def load_rows(paths: list[str]) -> tuple[dict[str, dict], list[str]]:
@@ -40,7 +38,7 @@ def load_rows(paths: list[str]) -> tuple[dict[str, dict], list[str]]:
     return rows, commands
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     from cpgbench.errors import CpgbenchError
     from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
     from learned.checks import group_markdown, markdown
@@ -50,7 +48,7 @@ def main() -> None:
     ap.add_argument("--run", nargs="+", required=True, help="run labels to include, in order")
     ap.add_argument("--group", nargs="+", required=True, help="one group name per --run")
     ap.add_argument("--out", required=True)
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     if len(a.group) != len(a.run):
         raise CpgbenchError(f"{len(a.group)} groups for {len(a.run)} runs")
     rows, commands = load_rows(a.check)
@@ -70,5 +68,10 @@ def main() -> None:
     print(md)
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()

@@ -18,10 +18,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "scripts"))  # _cli
-from _cli import run  # noqa: E402
+from cpgbench_scripts._cli import run
 
 
 def table(sels: list[dict], names: list[str], totals: bool = True) -> str:
@@ -119,7 +117,7 @@ def failures(checks: list[list[dict]], sels: list[dict], names: list[str], after
     return "\n".join(lines) + "\n" + note, out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     from cpgbench.errors import CpgbenchError
     from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
 
@@ -136,7 +134,7 @@ def main() -> None:
                     help="failure modes: judge the walk bar at these checked omegas (e.g. the untrained 12.5 17.5 "
                          "22.5; default: the checks' walk omegas)")
     ap.add_argument("--out", required=True, help="path prefix: writes OUT.md and OUT.json")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     bad = [arm[0] for arm in a.arm or () if len(arm) < 2]
     if bad:
         raise CpgbenchError(f"--arm {bad[0]!r} names no folder: give --arm NAME DIR [DIR ...]")
@@ -186,5 +184,10 @@ def main() -> None:
     print(md)
 
 
+def cli(argv: list[str] | None = None) -> None:
+    """The console command: ``main`` with one-line errors."""
+    run(main, argv)
+
+
 if __name__ == "__main__":
-    run(main)
+    cli()
