@@ -31,7 +31,17 @@ from baselines.cpg import ENV_ID, PARAM_NAMES, CPGConfig, CPGController, params_
 from cpgbench.errors import CpgbenchError, check_omegas
 from cpgbench.evaluator import EpisodeTask, run_episode
 from cpgbench.executor import make_executor
-from cpgbench.io import atomic_savez, atomic_write_json, atomic_write_text, git_commit, provenance
+from cpgbench.io import (
+    LOCK_NAME,
+    atomic_path,
+    atomic_savez,
+    atomic_write_json,
+    atomic_write_text,
+    check_writable_folder,
+    git_commit,
+    provenance,
+    run_lock,
+)
 
 # a hand-set starting point: a modest trot (CMA-ES picks directions and sizes from here)
 INITIAL_PARAMS = {
@@ -97,7 +107,7 @@ def check_out(cfg: OptimizeConfig, out: str, resume: bool) -> None:
     config.json is this config (``generations`` aside).  Reads only."""
     cfg_path = os.path.join(out, "config.json")
     if not resume:
-        if os.path.isdir(out) and os.listdir(out):
+        if os.path.isdir(out) and set(os.listdir(out)) - {LOCK_NAME}:
             if any(os.path.exists(os.path.join(out, f)) for f in RUN_FILES):
                 raise CpgbenchError(f"{out} holds a run already: continue it with --resume, or choose another --out")
             raise CpgbenchError(f"{out} is not empty (and holds no run): choose another --out")
@@ -126,11 +136,19 @@ def _load_state(out: str) -> tuple[list, list, list, list[dict]]:
     state_path = os.path.join(out, "es_state.npz")
     if not os.path.exists(state_path):
         return [], [], [], []
-    z = np.load(state_path)
-    X_all, F_all, P_all = list(z["X"]), list(z["F"]), list(z["P"])
-    with open(os.path.join(out, "history.csv")) as f:
-        rows = [{k: float(v) if k not in ("generation", "evaluations") else int(v) for k, v in r.items()}
-                for r in csv.DictReader(f)]
+    try:
+        with np.load(state_path, allow_pickle=False) as z:
+            X_all, F_all, P_all = list(z["X"]), list(z["F"]), list(z["P"])
+    except Exception as exc:  # numpy raises several types for a cut or foreign file
+        raise CpgbenchError(f"--resume: {state_path} is damaged ({type(exc).__name__}); the run cannot "
+                            "continue from it") from None
+    hist = os.path.join(out, "history.csv")
+    try:
+        with open(hist) as f:
+            rows = [{k: float(v) if k not in ("generation", "evaluations") else int(v) for k, v in r.items()}
+                    for r in csv.DictReader(f)]
+    except (OSError, ValueError, TypeError) as exc:
+        raise CpgbenchError(f"--resume: {hist} is missing or damaged ({type(exc).__name__})") from None
     n = min(len(F_all), len(rows))  # a stop between the two writes: redo that generation
     return X_all[:n], F_all[:n], P_all[:n], rows[:n]
 
@@ -162,12 +180,10 @@ def evaluate_population(cfg: OptimizeConfig, X: np.ndarray, executor,
 
 def _write_history(path: str, rows: list[dict]) -> None:
     cols = ["generation", "evaluations", "best_fitness", "gen_best", "gen_mean", "sigma", "wall_s"]
-    tmp = path + ".tmp"
-    with open(tmp, "w", newline="") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols)
         w.writeheader()
         w.writerows(rows)
-    os.replace(tmp, path)
 
 
 def plot_convergence(rows: list[dict], path: str) -> None:
@@ -208,6 +224,13 @@ def optimize(cfg: OptimizeConfig, out: str, workers: int = 2, executor_kind: str
     README.md to ``out``.  Every check (the folder, the stored state, the executor) runs before a write."""
     code_commit = git_commit()  # the code that runs is the code at start: HEAD may move during a long run
     check_out(cfg, out, resume)
+    check_writable_folder(out)
+    with run_lock(out):  # one run per folder
+        return _optimize(cfg, out, workers, executor_kind, resume, ray_address, progress, code_commit)
+
+
+def _optimize(cfg: OptimizeConfig, out: str, workers: int, executor_kind: str, resume: bool,
+              ray_address: str | None, progress: bool, code_commit: str) -> dict:
     state_path = os.path.join(out, "es_state.npz")
     X_all, F_all, P_all, rows = _load_state(out) if resume else ([], [], [], [])
     es = _replay(cfg, X_all, F_all, state_path)
@@ -231,8 +254,8 @@ def optimize(cfg: OptimizeConfig, out: str, workers: int = 2, executor_kind: str
             rows.append({"generation": gen + 1, "evaluations": (gen + 1) * cfg.popsize, "best_fitness": best,
                          "gen_best": float(F.max()), "gen_mean": float(F.mean()), "sigma": float(es.sigma),
                          "wall_s": round(time.time() - t_start, 2)})
+            _write_history(os.path.join(out, "history.csv"), rows)  # the state, renamed last, commits the step
             atomic_savez(state_path, X=np.array(X_all), F=np.array(F_all), P=np.array(P_all))
-            _write_history(os.path.join(out, "history.csv"), rows)
             bar.set_postfix({"gen": f"{gen + 1}/{cfg.generations}", "best": f"{best:.1f}"})
     finally:
         bar.close()

@@ -9,7 +9,6 @@ computed over the steps before the fall (:mod:`cpgbench.metrics`).
 from __future__ import annotations
 
 import csv
-import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -19,6 +18,7 @@ from cpgbench import metrics
 from cpgbench.envs import make_env, robot_spec
 from cpgbench.errors import CpgbenchError, check_omegas
 from cpgbench.executor import SerialExecutor
+from cpgbench.io import atomic_path
 
 COLUMNS = (
     "controller", "env", "omega", "seed", "steps", "progress_return", "total_return", "mean_abs_torque",
@@ -142,13 +142,11 @@ def evaluate(
 def write_csv(records: Sequence[dict], path: str, extra_columns: Sequence[str] = ()) -> None:
     """Write records with the evaluator's :data:`COLUMNS` (plus ``extra_columns``), atomically."""
     cols = list(COLUMNS) + [c for c in extra_columns if c not in COLUMNS]
-    tmp = f"{path}.tmp"
-    with open(tmp, "w", newline="") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         for r in records:
             w.writerow(r)
-    os.replace(tmp, path)
 
 
 def read_csv(path: str) -> list[dict]:

@@ -6,8 +6,10 @@ without it a local Ray instance starts).  All three expose ``map(fn, tasks) -> l
 order, so the same seeds give the same numbers whichever executor ran them.  ``fn`` must be a picklable
 top-level function and every task must carry its own seed.
 
-A worker that dies does not lose the study: the local pool is rebuilt and the unfinished tasks are retried
-(``retries`` times) before the error propagates; results already computed are kept.
+A worker that dies does not lose the study: the pool (local or Ray) is rebuilt and the unfinished tasks are
+retried (``retries`` times, each retry said in one line on stderr) before the error propagates; results already
+computed are kept.  Local workers die with their parent (Linux: ``PR_SET_PDEATHSIG``), so a killed study leaves
+no process behind.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
+import signal
+import sys
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
@@ -45,9 +49,26 @@ class SerialExecutor:
         self.close()
 
 
+def die_with_parent() -> None:
+    """Ask the kernel to end this process when its parent dies (Linux; elsewhere nothing), so that a killed
+    command leaves no worker behind."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() == 1:  # the parent died before the request took effect
+        os._exit(1)
+
+
 def _init_worker() -> None:
     import torch
 
+    die_with_parent()
     torch.set_num_threads(1)
 
 
@@ -84,6 +105,9 @@ class _RetryingExecutor(SerialExecutor):
                 if attempt == self.retries:
                     raise CpgbenchError(f"{self.kind} workers died {self.retries + 1} times; "
                                         f"{len(results)}/{len(tasks)} tasks finished") from None
+                print(f"warning: a {self.kind} worker died ({type(exc).__name__}); retrying the "
+                      f"{len(tasks) - len(results)} unfinished tasks (retry {attempt + 1} of {self.retries})",
+                      file=sys.stderr, flush=True)
         return [results[i] for i in range(len(tasks))]
 
 
@@ -139,13 +163,28 @@ class RayExecutor(_RetryingExecutor):
             ray.init(ignore_reinit_error=True, log_to_driver=False, include_dashboard=False, **kw)
         self.workers = workers or int(ray.cluster_resources().get("CPU", 1))
         self.retries = retries
+        self._address = ray_address
         self._pool = Pool(processes=self.workers, ray_address=ray_address)
 
     def _run(self, fn, items):
-        yield from zip([i for i, _ in items], self._pool.imap(fn, [t for _, t in items]))
+        # Ray's Pool hands a dead actor's error back as the task's result: raise it, so the retry sees it
+        for i, r in zip([i for i, _ in items], self._pool.imap(fn, [t for _, t in items])):
+            if isinstance(r, BaseException):
+                raise r
+            yield i, r
 
     def _worker_died(self, exc) -> bool:  # a lost actor or node surfaces as one of Ray's errors
-        return type(exc).__name__ in ("RayActorError", "WorkerCrashedError", "NodeDiedError", "ActorDiedError")
+        died = type(exc).__name__ in ("RayActorError", "WorkerCrashedError", "NodeDiedError", "ActorDiedError",
+                                      "ActorUnavailableError")
+        if died:  # a fresh pool for the retry
+            from ray.util.multiprocessing import Pool
+
+            try:
+                self._pool.terminate()
+            except Exception:  # the old pool may be half gone
+                pass
+            self._pool = Pool(processes=self.workers, ray_address=self._address)
+        return died
 
     def close(self) -> None:
         self._pool.close()

@@ -1,24 +1,66 @@
-"""Atomic writes and provenance: every long run writes temp file + rename and records where it came from."""
+"""Atomic writes, run locks and provenance: every file is written under a unique temporary name beside it,
+flushed to disk and renamed onto its path; a run's folder is held by one process at a time; every result records
+where it came from."""
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
 import os
 import platform
 import shlex
 import subprocess
 import sys
+import tempfile
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
 
+from cpgbench.errors import CpgbenchError
+
+
+def _fsync_dir(folder: str) -> None:
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:  # not every platform opens folders
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str) -> Iterator[str]:
+    """A unique temporary path beside ``path`` (same folder, same extension) to write to; when the block ends
+    without an error it is flushed to disk and renamed onto ``path`` (readers see the old file or the new one,
+    never a part; two writers never share a temporary file); on an error it is removed."""
+    folder = os.path.dirname(os.path.abspath(path))
+    base, ext = os.path.splitext(os.path.basename(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{base}.", suffix=f".tmp{ext}", dir=folder)
+    os.close(fd)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's file is private; the result gets the usual permissions
+        os.replace(tmp, path)
+        _fsync_dir(folder)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
 
 def atomic_write_text(path: str, text: str) -> None:
-    tmp = f"{path}.tmp"
-    with open(tmp, "w") as f:
+    with atomic_path(path) as tmp, open(tmp, "w") as f:
         f.write(text)
-    os.replace(tmp, path)
 
 
 def _jsonable(o: Any):
@@ -36,9 +78,80 @@ def atomic_write_json(path: str, data: Any) -> None:
 
 
 def atomic_savez(path: str, **arrays) -> None:
-    tmp = f"{path}.tmp.npz"
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        np.savez(tmp, **arrays)
+
+
+LOCK_NAME = ".lock"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
+@contextlib.contextmanager
+def run_lock(folder: str) -> Iterator[None]:
+    """Hold ``folder`` (a run's output folder, created if needed) for this process: ``folder/.lock`` holds the
+    owner's pid, created exclusively; a second run on the same folder is a one-line error naming the owner while
+    the owner lives; a lock left by a process that died is taken over. Removed when the block ends."""
+    os.makedirs(folder, exist_ok=True)
+    lock = os.path.join(folder, LOCK_NAME)
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                with open(lock) as f:
+                    owner = int(f.read().strip() or 0)
+            except (OSError, ValueError):
+                owner = 0
+            if owner and owner != os.getpid() and _pid_alive(owner):
+                raise CpgbenchError(f"{folder} is in use by another run (pid {owner}); wait for it or choose "
+                                    "another --out") from None
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(lock)  # its owner died: take it over
+            continue
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{os.getpid()}\n")
+        break
+    else:
+        raise CpgbenchError(f"{folder}: could not take its lock {lock}")
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.remove(lock)
+
+
+def check_writable_folder(folder: str, flag: str = "--out") -> None:
+    """A one-line error, before any compute, when ``folder`` cannot hold a run: a file stands there, or it (or
+    the nearest existing folder above it) cannot be written to."""
+    path = os.path.abspath(folder)
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise CpgbenchError(f"{flag} {folder} is a file, not a folder")
+    probe = path
+    while not os.path.exists(probe):
+        parent = os.path.dirname(probe)
+        if parent == probe:
+            break
+        probe = parent
+    if not os.path.isdir(probe):
+        raise CpgbenchError(f"{flag} {folder}: {probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise CpgbenchError(f"{flag} {folder}: {probe} is not writable")
+
+
+def describe_os_error(exc: OSError, what: str) -> str:
+    """One line for an I/O failure while writing ``what`` (disk full, permissions, ...)."""
+    reason = {errno.ENOSPC: "the disk is full", errno.EACCES: "permission denied", errno.EROFS: "read-only file "
+              "system", errno.EDQUOT: "disk quota exceeded"}.get(exc.errno, exc.strerror or type(exc).__name__)
+    return f"could not write {what}: {reason}"
 
 
 def git_commit() -> str:

@@ -25,7 +25,7 @@ import numpy as np
 
 from cpgbench.envs import REWARD_TERMS, make_env, robot_spec
 from cpgbench.errors import CpgbenchError
-from cpgbench.executor import chunks
+from cpgbench.executor import chunks, die_with_parent
 
 _FIELDS = ("obs", "final_obs", "rew", "term", "trunc", "final", "contacts", "torque", "x") + REWARD_TERMS
 
@@ -100,6 +100,7 @@ def _recv(conn: Connection, spin: bool):
 
 def _worker(conn: Connection, env_id: str, env_kwargs: dict, lo: int, hi: int, raw: dict, lay: dict,
             spin: bool) -> None:
+    die_with_parent()  # a killed training leaves no env worker behind
     batch = _Batch(env_id, env_kwargs, lo, hi, _views(raw, lay))
     try:
         while True:

@@ -8,6 +8,7 @@ import torch
 
 from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError
+from cpgbench.io import atomic_path
 from cpgbench.robots import CONTROL_DT
 from learned.config import TrainConfig
 from learned.extensions import Extension, make_extensions
@@ -33,9 +34,9 @@ def build_agent(cfg: TrainConfig, extensions: list[Extension] | None = None) -> 
 
 
 def save_checkpoint(path: str, data: dict) -> None:
-    tmp = f"{path}.tmp"
-    torch.save(data, tmp)
-    os.replace(tmp, path)
+    """Written under a unique temporary name, flushed and renamed (:func:`cpgbench.io.atomic_path`)."""
+    with atomic_path(path) as tmp:
+        torch.save(data, tmp)
 
 
 def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | None = None,

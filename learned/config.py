@@ -106,6 +106,7 @@ class TrainConfig:
         if self.version != CONFIG_VERSION:
             raise CpgbenchError(f"config version {self.version!r}: this code builds version {CONFIG_VERSION}")
         self._check_names()
+        self._check_numbers()
         self._check_omegas()
         if not (0.0 <= self.warmup_start <= 1.0 and 0.0 <= self.warmup_end <= 1.0):
             raise CpgbenchError(f"warmup fractions must lie in [0, 1], got {self.warmup_start}, {self.warmup_end}")
@@ -130,6 +131,31 @@ class TrainConfig:
         if self.variant == "mlp" and self.recipe != "thesis":
             raise CpgbenchError(f"recipe {self.recipe!r} needs a representation model; the mlp variant has none "
                                 "(its recipe is 'thesis': plain PPO)")
+
+    def _check_numbers(self) -> None:
+        """Counts are whole and in range, rates finite and in range: a one-line error before any compute."""
+        ints = {"timesteps": 1, "num_envs": 1, "n_steps": 1, "minibatches": 1, "epochs": 1, "hidden": 1,
+                "value_hidden": 1, "checkpoint_every": 1, "seed": 0, "workers": 0}
+        for name, lo in ints.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise CpgbenchError(f"{name} must be a whole number >= {lo}, got {v!r}")
+        positive = ("lr", "clip", "max_grad_norm", "r0", "sigma_o")
+        open_unit = {"gamma": (0.0, 1.0), "gae_lambda": (0.0, 1.0)}
+        nonneg = ("vf_coef", "ent_coef", "beta", "lam")
+        for name in positive + nonneg + tuple(open_unit):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise CpgbenchError(f"{name} must be a finite number, got {v!r}")
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise CpgbenchError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        for name in nonneg:
+            if getattr(self, name) < 0:
+                raise CpgbenchError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        for name, (lo, hi) in open_unit.items():
+            if not lo < getattr(self, name) <= hi:
+                raise CpgbenchError(f"{name} must lie in ({lo:g}, {hi:g}], got {getattr(self, name)!r}")
 
     def _check_omegas(self) -> None:
         if self.omega_range is not None:

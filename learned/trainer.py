@@ -32,7 +32,7 @@ from tqdm import tqdm
 from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError
 from cpgbench.evaluator import read_csv
-from cpgbench.io import git_commit, provenance
+from cpgbench.io import LOCK_NAME, atomic_path, check_writable_folder, git_commit, provenance, run_lock
 from cpgbench.robots import CONTROL_DT
 from cpgbench.vector import BatchVectorEnv
 from learned import extensions
@@ -145,7 +145,7 @@ def check_fresh_out(out: str, resume: bool) -> None:
     otherwise, before anything is written); a path that is a file is an error either way."""
     if os.path.exists(out) and not os.path.isdir(out):
         raise CpgbenchError(f"--out {out} is a file, not a folder")
-    if not resume and os.path.isdir(out) and os.listdir(out):
+    if not resume and os.path.isdir(out) and set(os.listdir(out)) - {LOCK_NAME}:
         what = "holds a run already" if os.path.exists(os.path.join(out, "checkpoint.pt")) else "is not empty"
         raise CpgbenchError(f"--out {out} {what}: continue it with --resume, or choose another --out")
 
@@ -389,30 +389,29 @@ class Trainer:
         prov = provenance(seed=self.cfg.seed, timesteps=self.timesteps, wall_time_s=round(self.wall, 1),
                           env_steps_per_s=round(self.timesteps / max(self.wall, 1e-9), 1),
                           git_commit=self.code_commit, git_commits=self.commits)
+        self._write_log()  # first: the checkpoint, renamed last, commits the step (a resume drops later rows)
         save_checkpoint(self.ckpt_path, {
             "model": self.agent.state_dict(), "optimizer": self.opt.state_dict(), "normalizer": self.norm.state(),
             "config": self.cfg.to_dict(), "update": self.update_i, "timesteps": self.timesteps,
             "wall_s": self.wall, "torch_rng": torch.get_rng_state(), "gen_rng": self.gen.get_state(),
             "ep_stats": [list(x) for x in self.ep_stats[-100:]], "provenance": prov, "config_changes": self.changes,
         })
-        self._write_log()
 
     def keep(self) -> str:
         """A copy of the checkpoint just saved, as ``checkpoints/step-<timesteps>.pt`` (written atomically), for
         choosing a checkpoint afterwards (``scripts/select_checkpoint.py``); returns its path."""
         path = os.path.join(self.out, "checkpoints", f"step-{self.timesteps:09d}.pt")
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        shutil.copyfile(self.ckpt_path, path + ".tmp")
-        os.replace(path + ".tmp", path)
+        with atomic_path(path) as tmp:
+            shutil.copyfile(self.ckpt_path, tmp)
         return path
 
     def _write_log(self) -> None:
         path = os.path.join(self.out, "progress.csv")
-        with open(path + ".tmp", "w", newline="") as f:
+        with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=LOG_COLUMNS, extrasaction="ignore")
             w.writeheader()
             w.writerows(self._rows)
-        os.replace(path + ".tmp", path)
 
     def _read_log(self) -> list[dict]:
         path = os.path.join(self.out, "progress.csv")
@@ -457,4 +456,9 @@ def plot_progress(rows: list[dict], cfg: TrainConfig, path: str) -> None:
 
 
 def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True, keep_every: int = 0) -> dict:
-    return Trainer(cfg, out, resume=resume, progress=progress, keep_every=keep_every).train()
+    """Train (or, with ``resume``, continue) into ``out``, held by this process for the run (a second run on the
+    same folder is a one-line error)."""
+    check_fresh_out(out, resume)
+    check_writable_folder(out)
+    with run_lock(out):
+        return Trainer(cfg, out, resume=resume, progress=progress, keep_every=keep_every).train()

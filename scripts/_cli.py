@@ -15,6 +15,58 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
     """Every flag's default shown beside its help; the description kept as written."""
 
 
+def max_workers() -> int:
+    """The most worker processes a command starts: 4 per CPU (more only queue for the same cores)."""
+    return 4 * (os.cpu_count() or 1)
+
+
+def worker_count(text: str) -> int:
+    """``--workers``'s type: a whole number >= 0 (0: in the command's own process); the upper bound, which
+    depends on ``--executor``, is :class:`CommandParser`'s."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {n}")
+    return n
+
+
+def check_common(a: argparse.Namespace) -> None:
+    """The flags every command shares, checked before any compute or write (one-line errors)."""
+    from cpgbench.errors import check_omega
+
+    workers = getattr(a, "workers", None)
+    if workers is not None and getattr(a, "executor", "local") != "ray" and workers > max_workers():
+        raise CpgbenchError(f"--workers {workers} is more than {max_workers()} (4 per CPU of this machine); "
+                            "more processes only queue for the same cores")
+    for flag in ("seeds", "steps"):
+        v = getattr(a, flag, None)
+        if v is not None and v < 1:
+            raise CpgbenchError(f"--{flag} must be >= 1, got {v}")
+    if getattr(a, "omega", None) is not None:
+        check_omega(a.omega)
+    for w in getattr(a, "omegas", None) or ():
+        check_omega(w)
+
+
+class CommandParser(argparse.ArgumentParser):
+    """Every command's parser: help with defaults, and the shared flags checked (:func:`check_common`)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+    def parse_args(self, args=None, namespace=None):
+        a = super().parse_args(args, namespace)
+        check_common(a)
+        return a
+
+    def error(self, message: str):
+        """A flag argparse rejects is a one-line error too (``run`` prints it; ``--help`` shows the usage)."""
+        raise CpgbenchError(message)
+
+
 def run(main: Callable[[list[str] | None], object], argv: list[str] | None = None) -> None:
     """Call ``main(argv)`` (``None``: the command line); a :class:`CpgbenchError` (bad input) prints
     ``error: ...`` on one line and exits 2."""
@@ -26,6 +78,11 @@ def run(main: Callable[[list[str] | None], object], argv: list[str] | None = Non
         main(argv)
     except CpgbenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    except OSError as exc:  # disk full, permissions, a file where a folder belongs: said plainly, in one line
+        from cpgbench.io import describe_os_error
+
+        print(f"error: {describe_os_error(exc, exc.filename or 'an output file')}", file=sys.stderr)
         sys.exit(2)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
@@ -83,7 +140,7 @@ def add_episode_flags(ap: argparse.ArgumentParser, omegas: list[float], seeds: i
     ap.add_argument("--omegas", type=float, nargs="*", default=omegas, help="commanded omegas (rad/s)")
     ap.add_argument("--seeds", type=int, default=seeds, help="reset seeds per omega: 0 .. SEEDS-1")
     ap.add_argument("--steps", type=int, default=1000, help="control steps per episode (0.0165 s each)")
-    ap.add_argument("--workers", type=int, default=2, help="episode worker processes (0: in this process)")
+    ap.add_argument("--workers", type=worker_count, default=2, help="episode worker processes (0: in this process)")
     ap.add_argument("--executor", choices=EXECUTORS, default="local",
                     help="where the episodes run: in order, on local processes, or on a Ray cluster")
 

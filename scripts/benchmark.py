@@ -13,7 +13,7 @@ import json
 import resource
 import time
 
-from cpgbench_scripts._cli import HelpFormatter, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, run, worker_count
 
 
 def env_rate(env_id: str, fast: bool, steps: int) -> float:
@@ -136,9 +136,9 @@ def cpg_rate(workers: int, popsize: int, steps: int) -> float:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--quick", action="store_true", help="short measurements (a smoke run; ratios are noisier)")
-    ap.add_argument("--workers", type=int, default=2, help="worker processes of the parallel measurements")
+    ap.add_argument("--workers", type=worker_count, default=2, help="worker processes of the parallel measurements")
     ap.add_argument("--json", default=None, metavar="FILE", help="also write the table to this JSON file")
     return ap
 

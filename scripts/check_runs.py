@@ -11,6 +11,7 @@ import argparse
 import os
 
 from cpgbench_scripts._cli import (
+    CommandParser,
     HelpFormatter,
     add_episode_flags,
     checkpoint_labels,
@@ -23,7 +24,7 @@ from cpgbench_scripts._cli import (
 def make_parser() -> argparse.ArgumentParser:
     from learned.analysis import Criteria
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--checkpoints", nargs="+", action="extend", required=True, metavar="FILE",
                     help="the checkpoint.pt files to score")
     ap.add_argument("--label", nargs="*", default=None, help="one name per checkpoint (default: its folder)")

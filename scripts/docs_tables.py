@@ -12,14 +12,14 @@ from __future__ import annotations
 import argparse
 import os
 
-from cpgbench_scripts._cli import HelpFormatter, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, run
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 
 
 def make_parser() -> argparse.ArgumentParser:
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--write", action="store_true", help="write the tables into the files (default: print them)")
     return ap
 

@@ -8,6 +8,7 @@ import argparse
 import os
 
 from cpgbench_scripts._cli import (
+    CommandParser,
     HelpFormatter,
     add_episode_flags,
     add_video_flags,
@@ -21,7 +22,7 @@ from cpgbench_scripts._cli import (
 
 
 def make_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--controller", choices=["cpg", "learned"], required=True, help="which kind of file follows")
     ap.add_argument("--cpg", default=None, help="with --controller cpg: the cpg.json")
     ap.add_argument("--checkpoint", default=None, help="with --controller learned: the checkpoint.pt")

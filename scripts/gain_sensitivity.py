@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from cpgbench_scripts._cli import HelpFormatter, add_episode_flags, load_controller, progress_bar, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, add_episode_flags, load_controller, progress_bar, run
 
 DEFAULT_CPG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo", "cpg-thesis", "cpg.json")
 
@@ -15,7 +15,7 @@ DEFAULT_CPG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zo
 def make_parser() -> argparse.ArgumentParser:
     from cpgbench.sensitivity import default_scales
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--cpg", default=None, help="the CPG's cpg.json (default: this checkout's zoo/cpg-thesis)")
     ap.add_argument("--checkpoint", default=None, help="also sweep a learned policy's torque scale")
     ap.add_argument("--scales", type=float, nargs="*", default=default_scales(),

@@ -14,7 +14,7 @@ import os
 import shlex
 import sys
 
-from cpgbench_scripts._cli import run
+from cpgbench_scripts._cli import CommandParser, run, worker_count
 
 DEFAULT_OUT = "runs/cpg-{env}-{form}-s{seed}"
 FORM_WORDS = {
@@ -35,7 +35,7 @@ def make_parser() -> argparse.ArgumentParser:
     from cpgbench.executor import EXECUTORS
 
     d, dc = OptimizeConfig(), CPGConfig()
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=_Formatter)
+    ap = CommandParser(description=__doc__, formatter_class=_Formatter)
     ap.add_argument("--env", default=d.env_id, help="the PyBullet env (the trot CPG is defined for the Ant only)")
     ap.add_argument("--omegas", type=float, nargs="*", default=list(d.omegas),
                     help="omegas (rad/s) the fitness averages over")
@@ -51,7 +51,7 @@ def make_parser() -> argparse.ArgumentParser:
                     help="generations in all (with --resume: the total to reach)")
     ap.add_argument("--sigma0", type=float, default=d.sigma0,
                     help="CMA-ES initial step size, in (0, 1] (parameters are scaled to [0, 1])")
-    ap.add_argument("--workers", type=int, default=2,
+    ap.add_argument("--workers", type=worker_count, default=2,
                     help="worker processes (local executor); 0 = serial, in this process")
     ap.add_argument("--executor", choices=EXECUTORS, default="local",
                     help="serial, local (a process pool) or ray")

@@ -7,12 +7,12 @@ from __future__ import annotations
 import argparse
 import os
 
-from cpgbench_scripts._cli import HelpFormatter, load_controller, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, load_controller, run
 
 
 def make_parser() -> argparse.ArgumentParser:
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--checkpoint", required=True, help="a CVAE or VAE policy's checkpoint.pt")
     ap.add_argument("--omega", type=float, default=10.0, help="commanded omega (rad/s)")
     ap.add_argument("--steps", type=int, default=500, help="control steps of the episode (0.0165 s each)")

@@ -7,12 +7,12 @@ from __future__ import annotations
 import argparse
 import os
 
-from cpgbench_scripts._cli import HelpFormatter, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, run
 
 
 def make_parser() -> argparse.ArgumentParser:
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--form", choices=["thesis", "angular"], default="thesis",
                     help="Eq. 2.1 as printed (turns at omega / r0) or in its angular form (turns at omega)")
     ap.add_argument("--out", default="runs/figures", help="the figures' folder")

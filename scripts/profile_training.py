@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from cpgbench_scripts._cli import HelpFormatter, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, run, worker_count
 
 # phase -> (file suffix, function name[, caller's file suffix, caller's name]): the function's cumulative time,
 # counting only the calls made by that caller where one is given (the encoder runs in the update too)
@@ -44,12 +44,12 @@ def cumulative(stats, suffix: str, name: str, caller_suffix: str | None = None,
 
 def make_parser() -> argparse.ArgumentParser:
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--env", default="AntBulletEnv-v0", help="the robot")
     ap.add_argument("--variant", choices=("cvae", "vae", "mlp"), default="cvae", help="representation model")
     ap.add_argument("--recipe", default="clock", help="training recipe (docs/recipes.md)")
     ap.add_argument("--timesteps", type=int, default=20480, help="env steps profiled")
-    ap.add_argument("--workers", type=int, default=2, help="env worker processes (0: in this process)")
+    ap.add_argument("--workers", type=worker_count, default=2, help="env worker processes (0: in this process)")
     ap.add_argument("--json", default=None, metavar="FILE", help="also write the breakdown to this JSON file")
     return ap
 

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import argparse
 
-from cpgbench_scripts._cli import HelpFormatter, load_controller, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, load_controller, run
 
 
 def make_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--cpg", help="a cpg.json (baselines/cpg.py)")
     src.add_argument("--checkpoint", help="a learned policy's checkpoint.pt")

@@ -10,7 +10,7 @@ import csv
 import os
 import time
 
-from cpgbench_scripts._cli import HelpFormatter, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, run
 
 
 def _env():
@@ -21,7 +21,7 @@ def _env():
 
 
 def make_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--timesteps", type=int, default=1_000_000, help="training steps")
     ap.add_argument("--seed", type=int, default=0, help="training seed")
     ap.add_argument("--out", default="runs/sb3-ppo-s{seed}", help="the run's folder ({seed}: the training seed)")

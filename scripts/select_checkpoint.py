@@ -16,7 +16,7 @@ import argparse
 import json
 import os
 
-from cpgbench_scripts._cli import HelpFormatter, add_episode_flags, default_omegas, load_controller, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, add_episode_flags, default_omegas, load_controller, run
 
 
 def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, ex, out: str) -> dict:
@@ -47,7 +47,7 @@ def make_parser() -> argparse.ArgumentParser:
     from learned.analysis import Criteria
     from learned.selection import DEFAULT_CANDIDATES
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", default=None, help="a run folder: the candidates are its last --last kept checkpoints")
     src.add_argument("--checkpoints", nargs="+", action="extend", metavar="FILE",

@@ -9,12 +9,12 @@ import argparse
 import os
 import shutil
 
-from cpgbench_scripts._cli import HelpFormatter, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, run
 
 
 def make_parser() -> argparse.ArgumentParser:
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--run", required=True, help="the training run's --out folder")
     ap.add_argument("--checkpoint", default=None,
                     help="the checkpoint to ship (default RUN/checkpoint.pt, the last; e.g. the one "

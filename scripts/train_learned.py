@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from cpgbench_scripts._cli import run
+from cpgbench_scripts._cli import CommandParser, run, worker_count
 
 # TrainConfig fields set one to one by a flag of the same name (dashes for underscores)
 PLAIN_FIELDS = ("sigma_o", "r0", "lr", "num_envs", "n_steps", "minibatches", "epochs", "clip", "gae_lambda", "gamma",
@@ -28,7 +28,7 @@ def make_parser() -> argparse.ArgumentParser:
     from learned.config import DEFAULT_RECIPE, SCRIPT_RECIPES, VARIANTS, TrainConfig
 
     d = TrainConfig()
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=_Help)
+    ap = CommandParser(description=__doc__, formatter_class=_Help)
     ap.add_argument("--env", default=d.env_id, help=f"one of {', '.join(SUPPORTED_ENVS)}")
     ap.add_argument("--variant", choices=VARIANTS, default=d.variant, help="representation model (mlp: plain PPO)")
     g = ap.add_mutually_exclusive_group()
@@ -86,7 +86,7 @@ def _add_ppo_flags(ap: argparse.ArgumentParser, d) -> None:
 
 
 def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
-    ap.add_argument("--workers", type=int, default=d.workers, help="env worker processes (0 = in-process)")
+    ap.add_argument("--workers", type=worker_count, default=d.workers, help="env worker processes (0 = in-process)")
     ap.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every,
                     help="updates between checkpoints (the envs are re-seeded at each, so --resume is exact)")
     ap.add_argument("--keep-every", type=int, default=None, metavar="N",

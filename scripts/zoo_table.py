@@ -15,7 +15,7 @@ import json
 import os
 import sys
 
-from cpgbench_scripts._cli import HelpFormatter, run
+from cpgbench_scripts._cli import CommandParser, HelpFormatter, run
 
 ZOO = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo")
 BEGIN, END = "<!-- zoo-table -->", "<!-- /zoo-table -->"
@@ -111,7 +111,7 @@ def table() -> str:
 
 def make_parser() -> argparse.ArgumentParser:
 
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     mode = ap.add_mutually_exclusive_group()
     mode.add_argument("--write", action="store_true", help="update zoo/README.md in place")
     mode.add_argument("--check", action="store_true",

@@ -10,6 +10,7 @@ import sys
 
 import pytest
 from clirun import run_script
+from cpgbench_scripts._cli import worker_count
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
 NAMES = sorted(os.path.basename(p)[:-3] for p in glob.glob(os.path.join(ROOT, "scripts", "*.py"))
@@ -26,7 +27,7 @@ SHAPES = {
     "--reset-seeds": ("+", int, "_StoreAction"),
     "--omega": (None, float, "_StoreAction"),
     "--omegas": ("*", float, "_StoreAction"),
-    "--workers": (None, int, "_StoreAction"),
+    "--workers": (None, worker_count, "_StoreAction"),
     "--out": (None, None, "_StoreAction"),
     "--json": (None, None, "_StoreAction"),
     "--steps": (None, int, "_StoreAction"),

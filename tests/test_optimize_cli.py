@@ -106,7 +106,7 @@ def test_a_rejected_argument_leaves_an_existing_folder_byte_identical(tmp_path, 
 def test_a_rejected_resume_is_one_line_and_leaves_the_folder_byte_identical(tmp_path):
     out = tmp_path / "run"
     before = fake_run(out, omegas=(10.0,), reset_seeds=(0,), steps=50, popsize=4, generations=1)
-    assert "--workers must be in 0.." in error_line(cli(*TINY, "--workers", "-1", "--out", out, "--resume"))
+    assert "--workers: must be >= 0, got -1" in error_line(cli(*TINY, "--workers", "-1", "--out", out, "--resume"))
     assert snapshot(out) == before
 
 

@@ -34,3 +34,31 @@ def test_small_cmaes_is_identical_on_serial_local_and_ray(tmp_path):
     ray.shutdown()
     assert res["serial"]["params"] == res["local"]["params"] == res["ray"]["params"]
     assert res["serial"]["best_fitness"] == res["local"]["best_fitness"] == res["ray"]["best_fitness"]
+
+
+def _die_once(task):
+    import os
+
+    if task["i"] == 1 and not os.path.exists(task["flag"]):
+        open(task["flag"], "w").close()
+        os._exit(1)  # the actor's process dies mid-study
+    return task["i"] * 10
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_ray_executor_retries_a_dead_actors_tasks(tmp_path, capsys):
+    import sys
+
+    from ray import cloudpickle
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # Ray's workers cannot import the test module
+    tasks = [{"i": i, "flag": str(tmp_path / "died")} for i in range(4)]
+    ex = make_executor("ray", workers=2)
+    try:
+        assert ex.map(_die_once, tasks) == [0, 10, 20, 30]
+    finally:
+        ex.close()
+        ray.shutdown()
+    assert (tmp_path / "died").exists()
+    assert "warning: a ray worker died" in capsys.readouterr().err
