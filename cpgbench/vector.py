@@ -11,6 +11,14 @@ cores, W = 2 keeps both busy; measured, two workers plus a waiting caller synchr
 actions and results (observations, rewards, flags, final observations and the instrumentation:
 reward terms, contacts, torques, x) travel through shared memory, and each worker gets one short pipe message
 per batch, not one per env.  ``tests/test_vector.py`` checks it against gymnasium's ``SyncVectorEnv``.
+
+Workers only pay when each stepping process has a core: beside another busy process they wait on each other
+and step slower than one process would.  So the env adapts (``adaptive=True``, the default): it times its steps,
+and at each ``reset(options={"rebuild": True})`` — where every simulation is new anyway, so the results do not
+depend on which process steps which env — it steps every env in this process when the last segment's steps took
+longer than stepping them all here would (the caller's own share, timed, scaled to all envs), and goes back to
+the workers after a few segments to measure again.  The workers then wait blocked, using no CPU.  It starts
+in-process when the machine's load already leaves no core for each stepping process (``os.getloadavg``).
 """
 
 from __future__ import annotations
@@ -26,6 +34,11 @@ import numpy as np
 from cpgbench.envs import REWARD_TERMS, make_env, robot_spec
 from cpgbench.errors import CpgbenchError
 from cpgbench.executor import chunks, die_with_parent
+
+
+class EnvWorkerDied(CpgbenchError):
+    """An env worker process died: this env cannot continue (its envs' states are gone with it)."""
+
 
 _FIELDS = ("obs", "final_obs", "rew", "term", "trunc", "final", "contacts", "torque", "x") + REWARD_TERMS
 
@@ -118,11 +131,48 @@ def _worker(conn: Connection, env_id: str, env_kwargs: dict, lo: int, hi: int, r
         batch.close()
 
 
+def _cores_taken() -> float:
+    """The machine's 1-minute load average (the busy processes already there); 0 where it is unknown."""
+    try:
+        return os.getloadavg()[0]
+    except (OSError, AttributeError):
+        return 0.0
+
+
+class _Timing:
+    """Step times of the current segment, per mode, to choose the next segment's mode (:class:`BatchVectorEnv`)."""
+
+    RETRY = 4  # segments in-process before the workers are measured again
+
+    def __init__(self):
+        self.steps, self.total, self.local = 0, 0.0, 0.0
+        self.local_segments = 0
+
+    def add(self, total: float, local: float) -> None:
+        self.steps += 1
+        self.total += total
+        self.local += local
+
+    def choose(self, parallel_now: bool, share: float) -> bool:
+        """The next segment's mode (True: workers), from this segment's steps; ``share``: the caller's fraction
+        of the envs in parallel mode."""
+        if parallel_now:
+            # in-process would take the caller's own step time scaled to every env; workers win when faster
+            keep = self.steps < 20 or self.total <= self.local / share
+            self.local_segments = 0
+        else:
+            self.local_segments += 1
+            keep = False
+        nxt = keep if parallel_now else self.local_segments >= self.RETRY
+        self.steps, self.total, self.local = 0, 0.0, 0.0
+        return nxt
+
+
 class BatchVectorEnv(gymnasium.vector.VectorEnv):
     """``num_envs`` copies of ``make_env(env_id, **env_kwargs)`` stepped by ``workers`` processes, the caller
-    being one of them (0 or 1 = in-process)."""
+    being one of them (0 or 1 = in-process); ``adaptive``: step in-process while that is faster (module doc)."""
 
-    def __init__(self, env_id: str, num_envs: int, workers: int = 0, **env_kwargs):
+    def __init__(self, env_id: str, num_envs: int, workers: int = 0, adaptive: bool = True, **env_kwargs):
         spec = robot_spec(env_id)
         self.num_envs = int(num_envs)
         self.env_id = env_id
@@ -143,6 +193,13 @@ class BatchVectorEnv(gymnasium.vector.VectorEnv):
         # the calling process steps the first share itself, while the other W - 1 shares step in worker
         # processes: W = 2 on 2 cores keeps both busy with a single worker to synchronize with per step
         self._local = _Batch(env_id, env_kwargs, parts[0][0], parts[0][-1] + 1, self._buf)
+        self._env_id, self._env_kwargs = env_id, env_kwargs
+        self._all: _Batch | None = None  # every env in this process, while the workers are slower
+        self._share = len(parts[0]) / self.num_envs
+        self._adaptive, self._timing = adaptive and self.workers > 1, _Timing()
+        self.in_process_segments = 0  # segments stepped in-process while workers exist (for the log)
+        if self._adaptive and _cores_taken() + self.workers > (os.cpu_count() or 1) + 0.5:
+            self._all = _Batch(env_id, env_kwargs, 0, self.num_envs, self._buf)  # busy machine: start here
         self._spin = 1 < self.workers <= (os.cpu_count() or 1)
         if self.workers > 1:
             for part in parts[1:]:
@@ -154,16 +211,37 @@ class BatchVectorEnv(gymnasium.vector.VectorEnv):
                 self._procs.append(p)
                 self._conns.append(parent)
 
+    def _choose_mode(self, rebuild: bool) -> None:
+        """At a rebuilding reset: step the next segment in-process or on the workers (module doc)."""
+        if self._adaptive and rebuild:
+            if self._timing.choose(self._all is None, self._share):
+                if self._all is not None:
+                    self._all.close()
+                    self._all = None
+            elif self._all is None:
+                self._all = _Batch(self._env_id, self._env_kwargs, 0, self.num_envs, self._buf)
+        if self._all is not None:
+            self.in_process_segments += 1
+
     def _call(self, cmd: str, arg=None) -> None:
+        if cmd == "reset":
+            self._choose_mode(arg[1])
+        if self._all is not None:  # every env here; the workers wait, blocked
+            self._all.step() if cmd == "step" else self._all.reset(*arg)
+            return
         try:
+            t0 = time.perf_counter()
             for c in self._conns:
                 c.send((cmd, arg))
             self._local.step() if cmd == "step" else self._local.reset(*arg)
+            t1 = time.perf_counter()
             for c in self._conns:
                 _recv(c, self._spin)
+            if cmd == "step" and self._adaptive:
+                self._timing.add(time.perf_counter() - t0, t1 - t0)
         except (EOFError, ConnectionResetError, BrokenPipeError):
             dead = [p.pid for p in self._procs if not p.is_alive()]
-            raise CpgbenchError(f"an env worker process died (pids {dead}); the vector env cannot continue") from None
+            raise EnvWorkerDied(f"an env worker process died (pids {dead}); the vector env cannot continue") from None
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         """Reset every env (env i gets ``seed + i``).  ``options={"rebuild": True}`` first replaces every
@@ -189,6 +267,8 @@ class BatchVectorEnv(gymnasium.vector.VectorEnv):
 
     def close_extras(self, **kwargs) -> None:
         self._local.close()
+        if self._all is not None:
+            self._all.close()
         for c in self._conns:
             try:
                 c.send(("close", None))

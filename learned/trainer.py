@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import os
 import shutil
+import sys
 import time
 
 import numpy as np
@@ -34,7 +35,7 @@ from cpgbench.errors import CpgbenchError
 from cpgbench.evaluator import read_csv
 from cpgbench.io import LOCK_NAME, atomic_path, check_writable_folder, git_commit, provenance, run_lock
 from cpgbench.robots import CONTROL_DT
-from cpgbench.vector import BatchVectorEnv
+from cpgbench.vector import BatchVectorEnv, EnvWorkerDied
 from learned import extensions
 from learned.checkpoint import build_agent, load_checkpoint, save_checkpoint
 from learned.clock import advance, project_to_cycle
@@ -455,10 +456,22 @@ def plot_progress(rows: list[dict], cfg: TrainConfig, path: str) -> None:
     os.replace(path + ".tmp.png", path)
 
 
+WORKER_RESTARTS = 3  # an env worker that dies: the run continues from its last checkpoint, up to this often
+
+
 def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True, keep_every: int = 0) -> dict:
     """Train (or, with ``resume``, continue) into ``out``, held by this process for the run (a second run on the
     same folder is a one-line error)."""
     check_fresh_out(out, resume)
     check_writable_folder(out)
     with run_lock(out):
-        return Trainer(cfg, out, resume=resume, progress=progress, keep_every=keep_every).train()
+        for restart in range(WORKER_RESTARTS + 1):
+            try:
+                return Trainer(cfg, out, resume=resume, progress=progress, keep_every=keep_every).train()
+            except EnvWorkerDied as exc:
+                if restart == WORKER_RESTARTS:
+                    raise CpgbenchError(f"{exc}; gave up after {WORKER_RESTARTS} restarts (continue with "
+                                        "--resume)") from None
+                resume = os.path.exists(os.path.join(out, "checkpoint.pt"))  # else: the first segment again
+                print(f"warning: {exc}; continuing from {'the last checkpoint' if resume else 'the start'} "
+                      f"with new workers (restart {restart + 1} of {WORKER_RESTARTS})", file=sys.stderr, flush=True)

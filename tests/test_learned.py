@@ -572,3 +572,30 @@ def test_a_fresh_run_never_replaces_another(tmp_path):
     assert (tmp_path / "checkpoint.pt").read_bytes() == b"another run"
     with pytest.raises(CpgbenchError, match="is a file"):
         check_fresh_out(str(tmp_path / "checkpoint.pt"), resume=True)
+
+
+@pytest.mark.sim
+def test_a_dead_env_worker_costs_a_restart_from_the_last_checkpoint_not_the_run(tmp_path, monkeypatch, capsys):
+    from cpgbench import vector
+    from learned.trainer import Trainer
+
+    monkeypatch.setattr(vector, "_cores_taken", lambda: 0.0)  # step on the workers, as on an idle machine
+    monkeypatch.setattr(vector._Timing, "choose", lambda self, parallel_now, share: True)
+    cfg = TrainConfig(variant="mlp", timesteps=4 * 128, **{**TINY, "workers": 2})
+    train(cfg, str(tmp_path / "whole"), progress=False)
+    update, killed = Trainer._update, []
+
+    def dying(self, t_run):
+        if self.update_i == 3 and not killed:  # after the checkpoint at update 2
+            killed.append(self.envs._procs[0].pid)
+            self.envs._procs[0].kill()
+            self.envs._procs[0].join()
+        return update(self, t_run)
+
+    monkeypatch.setattr(Trainer, "_update", dying)
+    train(cfg, str(tmp_path / "hit"), progress=False)
+    assert killed and "continuing from the last checkpoint with new workers (restart 1 of 3)" in capsys.readouterr().err
+    a, b = (torch.load(tmp_path / d / "checkpoint.pt", weights_only=True) for d in ("whole", "hit"))
+    assert a["timesteps"] == b["timesteps"] == 512
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
