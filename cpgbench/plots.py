@@ -14,11 +14,21 @@ import numpy as np  # noqa: E402
 from cpgbench.oscillator import R0, vector_field  # noqa: E402
 
 
-def save(fig, path: str, dpi: int = 110) -> None:
+def save(fig, path: str, dpi: int = 110, tight: bool = False) -> None:
+    """Write ``fig`` as PNG atomically and close it; ``tight``: crop to what is drawn, a legend outside the
+    axes included."""
     tmp = f"{path}.tmp.png"
-    fig.savefig(tmp, dpi=dpi)
+    fig.savefig(tmp, dpi=dpi, **({"bbox_inches": "tight", "pad_inches": 0.1} if tight else {}))
     plt.close(fig)
     os.replace(tmp, path)
+
+
+def controller_colors(names) -> dict[str, str]:
+    """One colour per controller, the same in every figure of a report: the sorted names take tab10's colours
+    in order (tab20's past 10 names)."""
+    names = sorted(set(names))
+    cmap = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
+    return {n: matplotlib.colors.to_hex(cmap(i % cmap.N)) for i, n in enumerate(names)}
 
 
 def _group(records: Sequence[dict], key: str, by: str = "omega") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -47,8 +57,9 @@ def frequency_plot(records: Sequence[dict], path: str, title: str, trained: Sequ
     save(fig, path)
 
 
-def gait_diagram(trace: dict, path: str, title: str, window: int = 300) -> None:
-    """Footfall diagram: limbs on the y axis, time on the x axis, stance as bars."""
+def gait_diagram(trace: dict, path: str, title: str, window: int = 300, color: str | None = None) -> None:
+    """Footfall diagram: limbs on the y axis, time on the x axis, stance as bars (in ``color``, else one colour
+    per limb)."""
     c = np.asarray(trace["contacts"])[-window:]
     dt = trace["dt"]
     fig, ax = plt.subplots(figsize=(8, 0.5 + 0.45 * c.shape[1]))
@@ -56,11 +67,11 @@ def gait_diagram(trace: dict, path: str, title: str, window: int = 300) -> None:
         col = c[:, k]
         edges = np.flatnonzero(np.diff(np.concatenate([[0], col, [0]])))
         bars = [(s * dt, (e - s) * dt) for s, e in zip(edges[0::2], edges[1::2])]
-        ax.broken_barh(bars, (k - 0.4, 0.8), color=f"C{k}")
+        ax.broken_barh(bars, (k - 0.4, 0.8), color=color or f"C{k}")
     ax.set_yticks(range(c.shape[1]))
     ax.set_yticklabels(trace["limb_names"])
     ax.set_xlabel(f"time (s), last {len(c)} steps")
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
     save(fig, path)
 

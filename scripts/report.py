@@ -1,6 +1,7 @@
 #!/usr/bin/env python
 """The side-by-side reward and torque report: a CPG and learned policies over the same omegas and seeds,
-through the shared evaluator; writes report.md, report.json and figures."""
+through the shared evaluator; writes report.md, report.json and figures.  --rebuild writes them again from a
+report folder's stored files, without simulating."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import argparse
 import os
 
 from cpgbench_scripts._cli import (
+    CommandParser,
     HelpFormatter,
     add_episode_flags,
     add_video_flags,
@@ -20,14 +22,29 @@ from cpgbench_scripts._cli import (
 
 
 def make_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=HelpFormatter)
+    ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     ap.add_argument("--cpgs", nargs="+", action="extend", default=[], metavar="FILE", help="CPGs' cpg.json files")
     ap.add_argument("--checkpoints", nargs="+", action="extend", default=[], metavar="FILE",
                     help="learned policies' checkpoint.pt files (each named by its folder)")
     add_episode_flags(ap, [10.0, 15.0, 20.0, 25.0], seeds=3)
     ap.add_argument("--out", default="runs/report", help="the report's folder")
     add_video_flags(ap)
+    ap.add_argument("--rebuild", action="store_true",
+                    help="write report.md, report.json and the figures in --out again from its eval_NAME.csv files "
+                         "and report.json, without simulating (the gait diagrams need per-step traces the CSVs "
+                         "lack: those already in --out are kept)")
     return ap
+
+
+def rebuild(a: argparse.Namespace) -> None:
+    from cpgbench.errors import CpgbenchError
+    from cpgbench.report import rebuild_report
+
+    if a.cpgs or a.checkpoints or a.video:
+        raise CpgbenchError("--rebuild reads its controllers from --out's report.json: give no --cpgs, "
+                            "--checkpoints or --video")
+    rebuild_report(a.out)  # what could not be redrawn is said at the end of report.md
+    print(open(os.path.join(a.out, "report.md")).read())
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -37,6 +54,8 @@ def main(argv: list[str] | None = None) -> None:
     from cpgbench.report import build_report
 
     a = make_parser().parse_args(argv)
+    if a.rebuild:
+        return rebuild(a)
     check_video_flags(a)
     if not a.cpgs and not a.checkpoints:
         from cpgbench.errors import CpgbenchError

@@ -1,0 +1,251 @@
+"""The side-by-side report as a reader meets it: markdown tables that render, numbers for people, one colour per
+controller in every figure, and a rebuild from the stored files that reproduces the stored report."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+
+import numpy as np
+import pytest
+from clirun import run_script
+
+from cpgbench import plots, report
+from cpgbench.errors import CpgbenchError
+from cpgbench.evaluator import COLUMNS, write_csv
+from cpgbench.report import build_report, fmt_ci, fmt_num, fmt_pct, rebuild_report
+
+ROOT = os.path.join(os.path.dirname(__file__), "..")
+ZOO_REPORT = os.path.join(ROOT, "zoo", "report")
+DELIMITER = re.compile(r"\|(\s*:?-+:?\s*\|)+")
+
+
+def _cells(line: str) -> list[str]:
+    return [c.strip() for c in re.split(r"(?<!\\)\|", line.strip().strip("|"))]
+
+
+def tables(text: str) -> list[list[list[str]]]:
+    """Every GFM table of ``text`` (outside code blocks) as rows of cells, header first; asserts that each has a
+    valid delimiter row under its header and that every row has the header's cell count."""
+    lines, out, in_code = text.splitlines(), [], False
+    for i, line in enumerate(lines):
+        in_code ^= line.startswith("```")
+        if in_code or not line.startswith("|") or (i > 0 and lines[i - 1].startswith("|")):
+            continue
+        assert i + 1 < len(lines) and DELIMITER.fullmatch(lines[i + 1].strip()), f"line {i + 1}: no delimiter row"
+        n = len(_cells(line))
+        assert len(_cells(lines[i + 1])) == n, f"line {i + 2}: delimiter row of {len(_cells(lines[i + 1]))} cells, " \
+                                                f"header of {n}"
+        rows = [_cells(line)]
+        for j in range(i + 2, len(lines)):
+            if not lines[j].strip():
+                break
+            assert lines[j].startswith("|"), f"line {j + 1}: a paragraph glued to a table becomes one of its rows"
+            assert len(_cells(lines[j])) == n, f"line {j + 1}: {len(_cells(lines[j]))} cells, header {n}"
+            rows.append(_cells(lines[j]))
+        out.append(rows)
+    return out
+
+
+def test_the_table_parser_catches_a_raw_pipe_in_a_header():
+    bad = "| omega | mean |tau| |\n|---|---|\n| 10.0 | 123 |\n"
+    with pytest.raises(AssertionError):
+        tables(bad)
+    assert tables("| a | b \\| c |\n|---|---|\n| 1 | 2 |\n") == [[["a", "b \\| c"], ["1", "2"]]]
+
+
+# ---------------------------------------------------------------- synthetic records
+
+def _record(name, w, seed, cycle, progress, cot=1.0, fell=False, trace=False):
+    rec = {k: 0.0 for k in COLUMNS}
+    rec.update(controller=name, env="AntBulletEnv-v0", omega=float(w), seed=seed, steps=200, episode_steps=200,
+               progress_return=progress, total_return=progress + 150.0, mean_abs_torque=120.0 + seed,
+               mean_sq_torque=20000.0 + 50 * seed, mean_power=1500.0 + 10 * seed, cycle_omega=cycle,
+               observed_omega=(cycle if math.isfinite(cycle) else 12.8) * (1 + 0.001 * seed),
+               distance_x=progress / 60.0, fell=fell, cost_of_transport=cot, position_gain=float("nan"))
+    if trace:
+        t = np.arange(200)
+        contacts = np.stack([(np.sin(0.3 * t + k * np.pi / 2) > 0).astype(float) for k in range(4)], 1)
+        rec["trace"] = {"contacts": contacts, "limb_names": ("front_left_foot", "front_right_foot", "left_back_foot",
+                                                            "right_back_foot"), "dt": 0.0165, "x": t, "torque": t}
+    return rec
+
+
+def synthetic_entries(traces: bool = True) -> dict[str, dict]:
+    ws, seeds = (10.0, 17.5, 25.0), (0, 1, 2)
+    cpg = [_record("cpg-thesis", w, s, w / 2.4, 1000.0 * w / 10 + 13 * s, trace=traces) for w in ws for s in seeds]
+    cvae = [dict(_record("ant-cvae", w, s, 0.96 * w, 1400.0 + 100 * s, fell=(w == 25.0 and s == 2)),
+                 flag="" if w in (10.0, 25.0) else "untrained omega") for w in ws for s in seeds]
+    mlp = [_record("ant-mlp", w, s, float("nan"), 2200.0 + 30 * s, cot=float("nan") if w == 10.0 else 1.1)
+           for w in ws for s in seeds]
+    return {
+        "cpg-thesis": {"describe": {"name": "cpg-thesis", "file": "zoo/x/cpg.json", "config": {"form": "thesis",
+                                                                                              "r0": 2.4}},
+                       "records": cpg, "trained": (10.0, 25.0), "control": "position"},
+        "ant-cvae": {"describe": {"name": "ant-cvae", "file": "zoo/y/checkpoint.pt",
+                                  "config": {"variant": "cvae", "oscillator": "angular", "r0": 2.4,
+                                             "omegas": [10.0, 25.0], "omega_range": None}},
+                     "records": cvae, "trained": (10.0, 25.0), "control": "torque"},
+        "ant-mlp": {"describe": {"name": "ant-mlp", "file": "zoo/z/checkpoint.pt",
+                                 "config": {"variant": "mlp", "omegas": [10.0, 25.0], "omega_range": None}},
+                    "records": mlp, "trained": (), "control": "torque"},
+    }
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    (out / "gait_0_omega10.png").write_bytes(b"old")  # an index-named diagram of an older report: replaced
+    (out / "gait_7_omega10.png").write_bytes(b"old")  # no controller 7 now: not replaced, so kept
+    entries = synthetic_entries()
+    data = build_report(entries, str(out))
+    return out, entries, data
+
+
+def test_every_table_of_a_generated_report_renders(synthetic):
+    out, _, _ = synthetic
+    text = (out / "report.md").read_text()
+    found = tables(text)
+    assert len(found) >= 6  # summary, 3 controllers, 3 claims, the gait diagrams
+    body = "\n".join(" ".join(c for row in t for c in row) for t in found)
+    for bad in ("nan", "e+0", "continuous/none", "|tau|"):
+        assert bad not in body, bad
+    assert "U(" not in text and "none" in found[0][3]  # the MLP: no training omegas, said plainly
+
+
+def test_the_tables_show_cycle_frequency_units_intervals_and_dashes(synthetic):
+    out, _, _ = synthetic
+    text = (out / "report.md").read_text()
+    cpg = next(t for t in tables(text) if t[0][0] == "commanded omega (rad/s)")
+    assert cpg[0][1] == "cycle freq. (rad/s)" and "error vs cycle (%)" in cpg[0]
+    assert [r[0] for r in cpg[1:]] == ["10.0", "17.5", "25.0"] and cpg[1][1] == fmt_num(10 / 2.4, 4)
+    assert cpg[1][cpg[0].index("progress return")] == "1,013 ± 32"  # 1000, 1013, 1026: t(2) = 4.303
+    assert text.count("± : half-width of the 95 % t-interval of the mean over 3 reset seeds (0, 1, 2), 200 steps") \
+        == 3
+    mlp = text[text.index("## ant-mlp"):text.index("## The thesis")]
+    assert "— : no oscillator" in mlp and "— : undefined: the robot did not move forward" in mlp
+    assert "falls" in cpg[0] and "1 of 3" in text  # the cvae's fall at omega 25
+    claims = text[text.index("## The thesis"):text.index("## Figures")]
+    verdicts = [line for line in claims.splitlines() if "**" in line]
+    assert verdicts and all("9 episodes" in v and "3 reset seeds x 200 steps" in v for v in verdicts)
+
+
+def test_number_formatting():
+    assert fmt_num(1370.4) == "1,370" and fmt_num(-1234.6) == "-1,235" and fmt_num(12.14) == "12.1"
+    assert fmt_num(0.90012) == "0.900" and fmt_num(1234567.0) == "1,234,567"
+    assert fmt_ci(1370.6, 12.3) == "1,371 ± 12" and fmt_ci(12.14, 0.24) == "12.1 ± 0.2"
+    assert fmt_ci(2100.0, 160.0) == "2,100 ± 160" and fmt_ci(0.9, 0.017) == "0.900 ± 0.017"
+    assert fmt_ci(4.14, 0.0001) == "4.14 ± <0.01" and fmt_ci(5.0, 0.0) == "5.00"
+    assert fmt_pct(0.000651) == "0.065 %" and fmt_pct(0.5) == "50 %"
+    for nan in (float("nan"), None, float("inf")):
+        assert fmt_num(nan) == "—" and fmt_pct(nan) == "—" and fmt_ci(nan, 1.0) == "—"
+    assert fmt_ci(3.0, float("nan")) == "3.00"  # a single value: no interval
+    assert fmt_num(-0.0001, 2) == "-0.00010" and report._fixed(-0.0001, 2) == "0.00"  # no "-0.00"
+
+
+def test_a_controller_has_one_colour_in_every_figure(monkeypatch, tmp_path):
+    names = ["cpg-thesis", "ant-mlp", "ant-cvae"]
+    colors = plots.controller_colors(names)
+    assert colors == plots.controller_colors(reversed(names)) == plots.controller_colors(names + ["ant-mlp"])
+    assert len(set(colors.values())) == 3
+    assert len(set(plots.controller_colors([f"c{i}" for i in range(14)]).values())) == 14
+    seen, real_save = {}, plots.save
+
+    def save(fig, path, **kw):  # the colours each figure gives each controller: legend entries and gait bars
+        got = seen.setdefault(os.path.basename(path), {})
+        for leg in fig.legends:
+            for h, t in zip(leg.legend_handles, leg.get_texts()):
+                name = t.get_text().split(" ")[0]
+                if name in colors:
+                    got[name] = plots.matplotlib.colors.to_hex(h.get_color())
+        gait = re.fullmatch(r"gait_(.+)_omega[0-9.]+\.png", os.path.basename(path))
+        if gait:
+            got[gait[1]] = plots.matplotlib.colors.to_hex(fig.axes[0].collections[0].get_facecolor()[0])
+        real_save(fig, path, **kw)
+
+    monkeypatch.setattr(plots, "save", save)
+    build_report(synthetic_entries(), str(tmp_path))
+    assert {"progress_vs_omega.png", "torque_vs_omega.png", "gait_frequency.png", "power_vs_progress.png",
+            "gait_cpg-thesis_omega10.png", "gait_cpg-thesis_omega25.png"} <= set(seen)
+    for fig, got in seen.items():
+        assert got and all(colors[n] == c for n, c in got.items()), fig
+    assert all(set(seen[f]) == set(names) for f in ("progress_vs_omega.png", "power_vs_progress.png"))
+
+
+def test_gait_diagrams_are_named_by_controller_and_replace_index_named_ones(synthetic):
+    out, _, data = synthetic
+    assert (out / "gait_cpg-thesis_omega10.png").exists() and (out / "gait_cpg-thesis_omega25.png").exists()
+    assert not (out / "gait_0_omega10.png").exists() and (out / "gait_7_omega10.png").exists()
+    assert "gait_cpg-thesis_omega10.png" in data["figures"]
+    assert "No gait diagrams for ant-cvae, ant-mlp" in (out / "report.md").read_text()
+
+
+def _store(out, entries):
+    for n, e in entries.items():
+        write_csv(e["records"], os.path.join(out, f"eval_{n}.csv"))
+
+
+def test_rebuild_from_stored_csvs_gives_the_same_tables(synthetic, tmp_path):
+    out, entries, _ = synthetic
+    d = tmp_path / "rep"
+    shutil.copytree(out, d)
+    _store(d, entries)
+    before = (d / "report.md").read_text()
+    rebuild_report(str(d))
+    after = (d / "report.md").read_text()
+    assert after.split("## Figures")[0] == before.split("## Figures")[0]
+    assert "gait_cpg-thesis_omega10.png" in after and "rebuilding from the stored CSVs does not redraw" in after
+
+
+def test_rebuild_of_the_stored_zoo_report_is_byte_identical_twice(tmp_path):
+    d = tmp_path / "zoo-report"
+    shutil.copytree(ZOO_REPORT, d)
+    rebuild_report(str(d))
+    first = (d / "report.md").read_bytes()
+    data = json.loads((d / "report.json").read_text())
+    rebuild_report(str(d))
+    assert (d / "report.md").read_bytes() == first
+    with open(os.path.join(ZOO_REPORT, "report.md"), "rb") as f:
+        assert f.read() == first, "zoo/report is stale: python scripts/report.py --rebuild --out zoo/report"
+    assert sorted(data["controllers"]) == sorted(f[5:-4] for f in os.listdir(d) if f.startswith("eval_"))
+    assert all(os.path.exists(d / f) for f in data["figures"])
+
+
+def test_every_table_of_the_stored_zoo_report_renders():
+    with open(os.path.join(ZOO_REPORT, "report.md")) as f:
+        text = f.read()
+    found = tables(text)
+    assert len(found) >= 9
+    assert not re.search(r"\bnan\b|e\+0\d|continuous/none", text)
+
+
+def test_rebuild_refuses_what_it_cannot_rebuild(synthetic, tmp_path):
+    with pytest.raises(CpgbenchError, match="nothing to rebuild"):
+        rebuild_report(str(tmp_path))
+    out, entries, _ = synthetic
+    d = tmp_path / "rep"
+    shutil.copytree(out, d)
+    with pytest.raises(CpgbenchError, match="eval_cpg-thesis.csv not found"):
+        rebuild_report(str(d))
+    _store(d, entries)
+    data = json.loads((d / "report.json").read_text())
+    del data["controllers"]["ant-mlp"]["control"]
+    (d / "report.json").write_text(json.dumps(data))
+    with pytest.raises(CpgbenchError, match="ant-mlp has no control"):
+        rebuild_report(str(d))
+
+
+def test_the_rebuild_command(synthetic, tmp_path):
+    out, entries, _ = synthetic
+    d = tmp_path / "rep"
+    shutil.copytree(out, d)
+    _store(d, entries)
+    p = run_script("report.py", "--rebuild", "--out", d)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("# Side-by-side report") and "does not redraw them" in p.stdout
+    p = run_script("report.py", "--rebuild", "--out", d, "--cpgs", "x.json")
+    assert p.returncode == 2 and p.stderr.startswith("error: --rebuild reads its controllers") and \
+        len(p.stderr.strip().splitlines()) == 1
