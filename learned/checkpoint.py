@@ -33,6 +33,10 @@ def build_agent(cfg: TrainConfig, extensions: list[Extension] | None = None) -> 
     return agent
 
 
+class DamagedCheckpoint(CpgbenchError):
+    """A checkpoint file that cannot be read back (cut short, overwritten, not a checkpoint)."""
+
+
 def save_checkpoint(path: str, data: dict) -> None:
     """Written under a unique temporary name, flushed and renamed (:func:`cpgbench.io.atomic_path`)."""
     with atomic_path(path) as tmp:
@@ -50,7 +54,7 @@ def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | 
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for a bad file
-        raise CpgbenchError(f"{path} is not a loadable checkpoint ({type(exc).__name__})") from None
+        raise DamagedCheckpoint(f"{path} is not a loadable checkpoint ({type(exc).__name__})") from None
     if not isinstance(ck, dict) or "config" not in ck or "model" not in ck or "normalizer" not in ck:
         raise CpgbenchError(f"{path} is not a cpgbench checkpoint (no config/model)")
     try:

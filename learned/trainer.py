@@ -37,12 +37,14 @@ from cpgbench.io import LOCK_NAME, atomic_path, check_writable_folder, git_commi
 from cpgbench.robots import CONTROL_DT
 from cpgbench.vector import BatchVectorEnv, EnvWorkerDied
 from learned import extensions
-from learned.checkpoint import build_agent, load_checkpoint, save_checkpoint
+from learned.checkpoint import DamagedCheckpoint, build_agent, load_checkpoint, save_checkpoint
 from learned.clock import advance, project_to_cycle
 from learned.config import TrainConfig
 from learned.gae import compute_gae
 from learned.normalize import Normalizer
 from learned.ppo import Rollout, ppo_update
+
+PREV_CHECKPOINT = "checkpoint.prev.pt"  # the checkpoint before the last one
 
 LOG_COLUMNS = ("update", "timesteps", "wall_s", "env_steps_per_s", "collect_s", "update_s", "ep_return",
                "ep_length", "ep_progress", "intrinsic", "intrinsic_weight", "tracking_error", "beta", "lr",
@@ -185,7 +187,14 @@ class Trainer:
         """Continue from ``checkpoint.pt``: weights, Adam, normalizer, counters and RNG states."""
         if not os.path.exists(self.ckpt_path):
             raise CpgbenchError(f"--resume: no checkpoint at {self.ckpt_path}")
-        ck = load_checkpoint(self.ckpt_path, expect=self.cfg)
+        try:
+            ck = load_checkpoint(self.ckpt_path, expect=self.cfg)
+        except DamagedCheckpoint as exc:  # fall back on the one before it, kept for this
+            prev = os.path.join(self.out, PREV_CHECKPOINT)
+            if not os.path.exists(prev):
+                raise
+            print(f"warning: {exc}; resuming from the checkpoint before it, {prev}", file=sys.stderr, flush=True)
+            ck = load_checkpoint(prev, expect=self.cfg)
         self.changes = list(ck.get("config_changes", []))
         old_cfg = ck["config_obj"]
         if old_cfg.timesteps != self.cfg.timesteps:  # another budget: recorded, refused where the ramp would jump
@@ -390,6 +399,9 @@ class Trainer:
         prov = provenance(seed=self.cfg.seed, timesteps=self.timesteps, wall_time_s=round(self.wall, 1),
                           env_steps_per_s=round(self.timesteps / max(self.wall, 1e-9), 1),
                           git_commit=self.code_commit, git_commits=self.commits)
+        if os.path.exists(self.ckpt_path):  # the last good one, to fall back on should the new one be damaged
+            with atomic_path(os.path.join(self.out, PREV_CHECKPOINT)) as tmp:
+                shutil.copyfile(self.ckpt_path, tmp)
         self._write_log()  # first: the checkpoint, renamed last, commits the step (a resume drops later rows)
         save_checkpoint(self.ckpt_path, {
             "model": self.agent.state_dict(), "optimizer": self.opt.state_dict(), "normalizer": self.norm.state(),

@@ -599,3 +599,19 @@ def test_a_dead_env_worker_costs_a_restart_from_the_last_checkpoint_not_the_run(
     assert a["timesteps"] == b["timesteps"] == 512
     for k in a["model"]:
         torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
+
+
+def test_a_damaged_checkpoint_falls_back_on_the_one_before_it(tmp_path, capsys):
+    cfg = TrainConfig(variant="mlp", timesteps=4 * 128, **TINY)
+    train(cfg, str(tmp_path / "whole"), progress=False)
+    hit = tmp_path / "hit"
+    train(replace(cfg, timesteps=3 * 128), str(hit), progress=False)  # checkpoints at updates 2 and 3
+    assert torch.load(hit / "checkpoint.prev.pt", weights_only=True)["update"] == 2
+    ck = hit / "checkpoint.pt"
+    ck.write_bytes(ck.read_bytes()[:2000])  # cut short, as by a full disk
+    train(cfg, str(hit), resume=True, progress=False)
+    assert "resuming from the checkpoint before it" in capsys.readouterr().err
+    a, b = (torch.load(tmp_path / d / "checkpoint.pt", weights_only=True) for d in ("whole", "hit"))
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
+    assert [r["update"] for r in csv.DictReader(open(hit / "progress.csv"))] == ["1", "2", "3", "4"]
