@@ -76,8 +76,10 @@ def gait_diagram(trace: dict, path: str, title: str, window: int = 300, color: s
     save(fig, path)
 
 
-def vector_field_figures(out: str, form: str = "thesis") -> list[str]:
-    """Fig. 2.2 (field + trajectories to the limit cycle) and Fig. 2.3 (effect of omega and alpha)."""
+def vector_field_figures(out: str, form: str = "thesis",
+                         names: Sequence[str] = ("vector_field.png", "omega_alpha.png")) -> list[str]:
+    """Fig. 2.2 (field + trajectories to the limit cycle) and Fig. 2.3 (effect of omega and alpha), written as
+    ``out/names[0]`` and ``out/names[1]``."""
     from cpgbench.oscillator import integrate
 
     paths = []
@@ -96,7 +98,7 @@ def vector_field_figures(out: str, form: str = "thesis") -> list[str]:
     ax.set_title(f"Eq. 2.1 ({form} form), omega=10, alpha=omega/25")
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
-    paths.append(os.path.join(out, "vector_field.png"))
+    paths.append(os.path.join(out, names[0]))
     save(fig, paths[-1])
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     dt = 0.001
@@ -106,38 +108,59 @@ def vector_field_figures(out: str, form: str = "thesis") -> list[str]:
     for a in (0.1, 0.4, 1.6):
         tr = integrate(np.array([0.3, 0.0]), 10.0, dt, 2000, alpha=a, form=form)
         axes[1].plot(np.arange(len(tr)) * dt, np.hypot(tr[:, 0], tr[:, 1]), label=f"alpha={a:g}")
-    axes[0].set_title("x(t): omega sets the frequency")
-    axes[1].set_title("r(t): alpha sets the convergence rate")
+    axes[0].set_title(f"x(t), Eq. 2.1 ({form} form): omega sets the frequency", fontsize=10)
+    axes[1].set_title("r(t), omega = 10: alpha sets the convergence rate", fontsize=10)
     for ax in axes:
         ax.set_xlabel("time (s)")
         ax.legend(fontsize=8)
     fig.tight_layout()
-    paths.append(os.path.join(out, "omega_alpha.png"))
+    paths.append(os.path.join(out, names[1]))
     save(fig, paths[-1])
     return paths
 
 
-def sensitivity_plot(groups: dict[str, list[dict]], path: str) -> None:
-    """Relative progress vs gain scale (log x), one line per (controller, omega); mean |torque| below."""
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+def _group_ci(records: Sequence[dict], key: str, by: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per value of ``by``: the mean of ``key`` and the half-width of its 95 % t-interval."""
+    from cpgbench.stats import mean_ci
+
+    xs = sorted({r[by] for r in records})
+    mc = [mean_ci([r[key] for r in records if r[by] == x]) for x in xs]
+    return np.array(xs), np.array([m for m, _ in mc]), np.nan_to_num(np.array([h for _, h in mc]))
+
+
+def sensitivity_plot(groups: dict[str, list[dict]], path: str, title: str | None = None,
+                     xlabels: dict[str, str] | None = None) -> None:
+    """Relative progress vs gain scale (log x), one line per (controller, omega), its 95 % t-interval over the
+    reset seeds as a band; mean |torque| beside.  With ``xlabels`` (controller -> what its gain scale is) one row
+    per controller, each with its own x-axis label; without, all on one pair of axes (solid: the first)."""
+    rows = list(groups) if xlabels else [None]
+    fig, axes = plt.subplots(len(rows), 2, figsize=(11, 0.4 + 3.9 * len(rows)), squeeze=False)
     for ci, (label, recs) in enumerate(groups.items()):
+        ax0, ax1 = axes[rows.index(label) if xlabels else 0]
+        recs = [{**r, "gain_scale": round(float(r["gain_scale"]), 6)} for r in recs]  # 0.464159 == 0.46415900000000004
+        ls = "-" if ci == 0 or xlabels else "--"
         for wi, w in enumerate(sorted({r["omega"] for r in recs})):
             rw = [r for r in recs if r["omega"] == w]
-            s, m, sd = _group(rw, "relative_progress", by="gain_scale")
-            ls = "-" if ci == 0 else "--"
-            axes[0].plot(s, m, ls, marker="o", ms=3, color=f"C{wi}", label=f"{label}, omega={w:g}")
-            axes[0].fill_between(s, m - sd, m + sd, color=f"C{wi}", alpha=0.12)
-            s, m, _ = _group(rw, "mean_abs_torque", by="gain_scale")
-            axes[1].plot(s, m, ls, marker="o", ms=3, color=f"C{wi}")
-    for ax in axes:
-        ax.set_xscale("log")
-        ax.axvline(1.0, color="k", lw=0.8)
-        ax.set_xlabel("gain scale (relative to the optimized / trained value)")
-    axes[0].set_ylabel("relative cumulative progress")
-    axes[0].axhline(0.8, color="0.5", ls=":", lw=1)
-    axes[0].legend(fontsize=7)
-    axes[1].set_ylabel("mean |torque| (N·m)")
-    axes[1].set_yscale("log")
-    fig.suptitle("Sensitivity to the low-level actuator (thesis Fig. 4.5)")
+            s, m, h = _group_ci(rw, "relative_progress", "gain_scale")
+            ax0.plot(s, m, ls, marker="o", ms=3, color=f"C{wi}", label=f"{label}, omega={w:g}")
+            ax0.fill_between(s, m - h, m + h, color=f"C{wi}", alpha=0.12)
+            s, m, _ = _group_ci(rw, "mean_abs_torque", "gain_scale")
+            ax1.plot(s, m, ls, marker="o", ms=3, color=f"C{wi}")
+        for ax in (ax0, ax1):
+            ax.set_xlabel(xlabels[label] if xlabels else "gain scale (relative to the optimized / trained value)",
+                          fontsize=9)
+    from matplotlib.ticker import FuncFormatter
+
+    for ax0, ax1 in axes:
+        for ax in (ax0, ax1):
+            ax.set_xscale("log")
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}x"))
+            ax.axvline(1.0, color="k", lw=0.8)
+        ax0.set_ylabel("relative cumulative progress")
+        ax0.axhline(0.8, color="0.5", ls=":", lw=1)
+        ax0.legend(fontsize=7, title="band: 95 % t-interval", title_fontsize=7)
+        ax1.set_ylabel("mean |torque| (N·m)")
+        ax1.set_yscale("log")
+    fig.suptitle(title or "Sensitivity to the low-level actuator (thesis Fig. 4.5)", fontsize=10)
     fig.tight_layout()
-    save(fig, path)
+    save(fig, path, tight=True)
