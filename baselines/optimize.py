@@ -1,4 +1,5 @@
-"""CMA-ES optimization of the trot CPG's parameters on forward progress over a distribution of omega.
+"""CMA-ES optimization of a robot's CPG parameters (:data:`baselines.cpg.DESIGNS`: the Ant's trot, the
+HalfCheetah's bound) on forward progress over a distribution of omega.
 
 Objective (thesis Sec. 4.4): the expected cumulative ``progress`` reward (no torque penalty) over omega drawn
 uniformly from ``omegas``, each omega run from every reset seed in ``reset_seeds``, ``steps`` control steps
@@ -27,7 +28,15 @@ import cma
 import numpy as np
 from tqdm import tqdm
 
-from baselines.cpg import ENV_ID, PARAM_NAMES, CPGConfig, CPGController, params_from_unit, params_to_unit
+from baselines.cpg import (
+    ENV_ID,
+    TROT_INITIAL_PARAMS,
+    CPGConfig,
+    CPGController,
+    cpg_design,
+    params_from_unit,
+    params_to_unit,
+)
 from cpgbench.errors import CpgbenchError, check_omegas
 from cpgbench.evaluator import EpisodeTask, run_episode
 from cpgbench.executor import make_executor
@@ -43,12 +52,8 @@ from cpgbench.io import (
     run_lock,
 )
 
-# a hand-set starting point: a modest trot (CMA-ES picks directions and sizes from here)
-INITIAL_PARAMS = {
-    "hip_amp_front": 0.3, "hip_amp_hind": 0.3, "hip_offset_front": 0.0, "hip_offset_hind": 0.0,
-    "ankle_amp_front": 0.3, "ankle_amp_hind": 0.3, "ankle_offset_front": 1.0, "ankle_offset_hind": 1.0,
-    "ankle_phase": 1.57,
-}
+# the Ant's hand-set starting point, a modest trot (each design's is ``cpg_design(env_id).initial_params``)
+INITIAL_PARAMS = TROT_INITIAL_PARAMS
 
 
 @dataclass(frozen=True)
@@ -64,8 +69,7 @@ class OptimizeConfig:
     cpg: CPGConfig = field(default_factory=CPGConfig)
 
     def __post_init__(self):
-        if self.env_id != ENV_ID:
-            raise CpgbenchError(f"the trot CPG is defined for {ENV_ID} only, not {self.env_id!r}")
+        cpg_design(self.env_id)  # a one-line error for an env without a CPG
         check_omegas(self.omegas)
         if len(self.reset_seeds) < 1:
             raise CpgbenchError("give at least one reset seed")
@@ -154,7 +158,7 @@ def _load_state(out: str) -> tuple[list, list, list, list[dict]]:
 
 
 def _new_es(cfg: OptimizeConfig) -> cma.CMAEvolutionStrategy:
-    x0 = np.clip(params_to_unit(INITIAL_PARAMS), 0.05, 0.95)
+    x0 = np.clip(params_to_unit(cpg_design(cfg.env_id).initial_params, cfg.env_id), 0.05, 0.95)
     opts = {"seed": cfg.seed, "popsize": cfg.popsize, "bounds": [0.0, 1.0], "verbose": -9, "maxiter": 10**9,
             "tolfun": 0, "tolx": 0, "tolstagnation": 10**9, "tolflatfitness": 10**9}
     return cma.CMAEvolutionStrategy(x0, cfg.sigma0, opts)
@@ -163,7 +167,7 @@ def _new_es(cfg: OptimizeConfig) -> cma.CMAEvolutionStrategy:
 def candidate_tasks(cfg: OptimizeConfig, X: np.ndarray) -> list[EpisodeTask]:
     tasks = []
     for z in X:
-        ctrl = CPGController(params_from_unit(z), cfg.cpg)
+        ctrl = CPGController(params_from_unit(z, cfg.env_id), cfg.cpg, env_id=cfg.env_id)
         tasks += [EpisodeTask(ctrl, cfg.env_id, w, s, cfg.steps) for w in cfg.omegas for s in cfg.reset_seeds]
     return tasks
 
@@ -186,7 +190,7 @@ def _write_history(path: str, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
-def plot_convergence(rows: list[dict], path: str) -> None:
+def plot_convergence(rows: list[dict], path: str, title: str = "CMA-ES on the trot CPG", steps: int = 1000) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -198,8 +202,8 @@ def plot_convergence(rows: list[dict], path: str) -> None:
     ax.plot(g, [r["gen_best"] for r in rows], ".", label="generation best", alpha=0.6)
     ax.plot(g, [r["gen_mean"] for r in rows], label="generation mean", alpha=0.6)
     ax.set_xlabel("generation")
-    ax.set_ylabel("mean progress return (1000 steps)")
-    ax.set_title("CMA-ES on the trot CPG")
+    ax.set_ylabel(f"mean progress return ({steps} steps)")
+    ax.set_title(title)
     ax.legend()
     fig.tight_layout()
     tmp = path + ".tmp.png"
@@ -269,11 +273,12 @@ def write_result(cfg, out, X_all, F_all, P_all, rows, workers, executor_kind, co
     wall = rows[-1]["wall_s"] if rows else 0.0
     n_eval = len(Fs)
     episodes = n_eval * len(cfg.omegas) * len(cfg.reset_seeds)
+    design = cpg_design(cfg.env_id)
     result = {
-        "name": f"cpg-{cfg.cpg.form}",
+        "name": f"{design.name}-{cfg.cpg.form}",
         "env": cfg.env_id,
-        "params": params_from_unit(Xs[i]),
-        "param_order": list(PARAM_NAMES),
+        "params": params_from_unit(Xs[i], cfg.env_id),
+        "param_order": list(design.param_names),
         "config": asdict(cfg.cpg),
         "optimize": asdict(cfg),
         "best_fitness": float(Fs[i]),
@@ -288,7 +293,8 @@ def write_result(cfg, out, X_all, F_all, P_all, rows, workers, executor_kind, co
         ),
     }
     atomic_write_json(os.path.join(out, "cpg.json"), result)
-    plot_convergence(rows, os.path.join(out, "convergence.png"))
+    plot_convergence(rows, os.path.join(out, "convergence.png"), f"CMA-ES on the {cfg.env_id} {design.gait} CPG",
+                     cfg.steps)
     atomic_write_text(os.path.join(out, "README.md"), f"# {result['name']}\n\nbest fitness {Fs[i]:.1f} "
                       f"(generation {result['best_generation']}), {n_eval} candidates in {wall:.0f} s.\n"
                       f"Command: `{result['provenance']['command']}`\n")

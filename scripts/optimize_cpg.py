@@ -1,10 +1,12 @@
 #!/usr/bin/env python
-"""Optimize the trot CPG on Ant with CMA-ES (thesis Sec. 4.4).
+"""Optimize a robot's CPG with CMA-ES (thesis Sec. 4.4): the trot CPG on Ant (the default), the bound CPG on
+HalfCheetah (--env HalfCheetahBulletEnv-v0).
 
 Plain `python scripts/optimize_cpg.py` runs the default config (about 10 minutes on 2 cores) into
-runs/cpg-ant-thesis-s1.  A folder that holds a run is never overwritten: continue it with --resume and the
-same options (a larger --generations extends it), or choose another --out.  Every finished generation is kept,
-so an interrupted run loses at most the generation in progress."""
+runs/cpg-ant-thesis-s1; with --env HalfCheetahBulletEnv-v0 into runs/cpg-halfcheetah-thesis-s1.  A folder
+that holds a run is never overwritten: continue it with --resume and the same options (a larger --generations
+extends it), or choose another --out.  Every finished generation is kept, so an interrupted run loses at most
+the generation in progress."""
 
 from __future__ import annotations
 
@@ -30,13 +32,14 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from baselines.cpg import CPGConfig
+    from baselines.cpg import DESIGNS, CPGConfig
     from baselines.optimize import OptimizeConfig
     from cpgbench.executor import EXECUTORS
 
     d, dc = OptimizeConfig(), CPGConfig()
     ap = CommandParser(description=__doc__, formatter_class=_Formatter)
-    ap.add_argument("--env", default=d.env_id, help="the PyBullet env (the trot CPG is defined for the Ant only)")
+    ap.add_argument("--env", default=d.env_id, help="the PyBullet env: " + ", ".join(
+        f"{e} (a {design.gait} CPG)" for e, design in DESIGNS.items()))
     ap.add_argument("--omegas", type=float, nargs="*", default=list(d.omegas),
                     help="omegas (rad/s) the fitness averages over")
     ap.add_argument("--reset-seeds", type=int, nargs="+", default=list(d.reset_seeds),
@@ -93,6 +96,8 @@ def build(a: argparse.Namespace):
 
 
 def header(cfg, out: str, a: argparse.Namespace) -> str:
+    from baselines.cpg import cpg_design
+
     n = len(cfg.omegas) * len(cfg.reset_seeds)
     if a.executor == "serial" or (a.executor == "local" and a.workers == 0):
         how = "serial (in this process)"
@@ -102,8 +107,8 @@ def header(cfg, out: str, a: argparse.Namespace) -> str:
     sizes = [(cfg.generations, "generation"), (cfg.popsize, "candidate"), (len(cfg.omegas), "omega"),
              (len(cfg.reset_seeds), "reset seed"), (cfg.generations * cfg.popsize * n, "episode")]
     g, c, w, s, e = (f"{k} {word}{'s' if k != 1 else ''}" for k, word in sizes)
-    return (f"CMA-ES on the trot CPG, Eq. 2.1 in its {FORM_WORDS[cfg.cpg.form]}\n"
-            f"{g} x {c} x {w} x {s} = {e} of {cfg.steps} steps, {how}; "
+    return (f"CMA-ES on the {cpg_design(cfg.env_id).gait} CPG, Eq. 2.1 in its {FORM_WORDS[cfg.cpg.form]}\n"
+            f"{g} x {c} x {w} x {s} = {e} of {cfg.steps} steps on {cfg.env_id}, {how}; "
             f"{'resuming' if a.resume else 'writing'} {out}")
 
 
