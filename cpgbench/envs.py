@@ -23,7 +23,9 @@ U(-target_angle, target_angle) rad, and the observation's angle to the target an
 Control modes and their action spaces:
 
 - ``control="torque"`` (the stock action): ``action_space`` is the stock Box(-1, 1); the torque applied is
-  ``torque_scale * max_torque * clip(a, -1, 1)``.
+  ``torque_scale * max_torque * clip(a, -1, 1)``, clipped to the force limit ``torque_limit * max_torque``
+  (``torque_limit`` defaults to ``torque_scale``: the stock actuator made stronger or weaker as a whole; a fixed
+  ``torque_limit=1`` scales the actuator's strength under the stock limit, as the gain study does).
 - ``control="position"``: the action is the joint target angles in rad, and ``action_space`` says so: it is
   Box(joint_lower, joint_upper), the joints' limits as PyBullet reads them from the robot's MJCF model (Ant
   hips [-0.70, 0.70], ankles [0.52, 1.75] or [-1.75, -0.52]; HalfCheetah's ``ffoot`` [-3.1, -0.3], ...), so
@@ -31,7 +33,7 @@ Control modes and their action spaces:
   The env itself clips every target to those limits (a controller may ask for more; the stock CPG's targets
   do), so clipping with ``ClipAction`` first changes nothing.  The targets are tracked by PyBullet's
   ``POSITION_CONTROL`` with ``positionGains=position_gain``, ``velocityGains=velocity_gain`` and the force
-  limit ``torque_scale * max_torque``; PyBullet applies it at each of the 4 physics sub-steps.  In position
+  limit ``torque_limit * max_torque``; PyBullet applies it at each of the 4 physics sub-steps.  In position
   mode the stock electricity term is computed from the *applied* torque normalized by the maximum torque, the
   quantity that plays the role of the stock's action there.
 
@@ -173,6 +175,7 @@ class LocomotionEnv(gymnasium.Env):
         fast: bool = True,
         target_angle: float = 0.0,
         render_mode: str | None = None,
+        torque_limit: float | None = None,
     ):
         self.spec_robot = robot_spec(env_id)
         if control not in CONTROL_MODES:
@@ -182,6 +185,9 @@ class LocomotionEnv(gymnasium.Env):
                 raise CpgbenchError(f"{name} must be a finite number >= 0, got {val!r}")
         if not np.isfinite(torque_scale) or torque_scale <= 0:
             raise CpgbenchError(f"torque_scale must be a finite number > 0, got {torque_scale!r}")
+        torque_limit = torque_scale if torque_limit is None else torque_limit
+        if not np.isfinite(torque_limit) or torque_limit <= 0:
+            raise CpgbenchError(f"torque_limit must be a finite number > 0, got {torque_limit!r}")
         if not np.isfinite(target_angle) or not 0.0 <= target_angle <= math.pi:
             raise CpgbenchError(f"target_angle must lie in [0, pi] rad, got {target_angle!r}")
         if control == "position" and not fast:
@@ -194,6 +200,7 @@ class LocomotionEnv(gymnasium.Env):
         self.position_gain = float(position_gain)
         self.velocity_gain = float(velocity_gain)
         self.torque_scale = float(torque_scale)
+        self.torque_limit = float(torque_limit)
         self.fast = fast
         self.target_angle = float(target_angle)
         self.stock = _stock_env(env_id)
@@ -282,8 +289,9 @@ class LocomotionEnv(gymnasium.Env):
         self._zeros = [0.0] * len(self._jidx)
         self._kp = [self.position_gain] * len(self._jidx)
         self._kd = [self.velocity_gain] * len(self._jidx)
-        self._force_arr = self.torque_scale * self.max_torque
-        self._force = list(self._force_arr)
+        self._force_arr = self.torque_scale * self.max_torque  # torque mode: per unit of action
+        self._limit_arr = self.torque_limit * self.max_torque
+        self._force = list(self._limit_arr)  # position mode: the force limit
         self.mass = float(sum(self._p.getDynamicsInfo(self._body, i)[0]
                               for i in range(-1, self._p.getNumJoints(self._body))))
         self._cached = True
@@ -300,6 +308,8 @@ class LocomotionEnv(gymnasium.Env):
         p, body, jidx = self._p, self._body, self._jidx
         if self.control == "torque":
             forces = self._force_arr * np.minimum(np.maximum(a, -1.0), 1.0)
+            if self.torque_limit < self.torque_scale:  # a fixed limit below the scaled actuator's reach
+                forces = np.minimum(np.maximum(forces, -self._limit_arr), self._limit_arr)
             p.setJointMotorControlArray(body, jidx, pybullet.TORQUE_CONTROL, forces=forces.tolist())
         else:
             target = np.minimum(np.maximum(a, self.joint_lower), self.joint_upper)
@@ -391,8 +401,8 @@ class LocomotionEnv(gymnasium.Env):
     def _stock_step(self, a: np.ndarray):
         """The stock step, plus the same instrumentation read back from the simulator."""
         st = self.stock
-        if self.torque_scale != 1.0:
-            raise CpgbenchError("torque_scale != 1 needs the fast step (fast=True)")
+        if self.torque_scale != 1.0 or self.torque_limit != 1.0:
+            raise CpgbenchError("torque_scale or torque_limit != 1 needs the fast step (fast=True)")
         state, reward, done, trunc, _ = st.step(a)
         js = self._p.getJointStates(self._body, self._jidx)
         info = dict(zip(REWARD_TERMS, map(float, st.rewards[:4])))
@@ -444,12 +454,14 @@ def make_env(
     max_episode_steps: int | None = MAX_EPISODE_STEPS,
     target_angle: float = 0.0,
     render_mode: str | None = None,
+    torque_limit: float | None = None,
 ) -> gymnasium.Env:
     """An instrumented env for ``env_id`` (one of :data:`SUPPORTED_ENVS`), with gymnasium's ``TimeLimit``;
     ``target_angle`` > 0 draws the walk target's direction from U(-target_angle, target_angle) rad at each reset
     (a training randomization; 0 = the stock target straight ahead along +x); ``render_mode="rgb_array"`` makes
     ``render()`` return frames from the torso-following camera."""
-    env = LocomotionEnv(env_id, control, position_gain, velocity_gain, torque_scale, fast, target_angle, render_mode)
+    env = LocomotionEnv(env_id, control, position_gain, velocity_gain, torque_scale, fast, target_angle, render_mode,
+                        torque_limit)
     if max_episode_steps:
         env = gymnasium.wrappers.TimeLimit(env, max_episode_steps)
     return env

@@ -1,9 +1,11 @@
 """Sensitivity of a controller to its low-level actuator (thesis Fig. 4.5), through the shared evaluator.
 
-For a position-controlled controller (the CPG) the sweep scales ``position_gain``; for a torque controller
-(the learned policy) it scales ``torque_scale``, the multiplier on its torques — so both are seen against a
-mismatched actuator on the same axes.  ``relative_progress`` = progress_return / mean progress_return at
-scale 1.0 for the same omega.
+Each controller is perturbed the way its own low-level control is, under the same fixed force limit (the
+robot's maximum torque per joint): for a position-controlled controller (the CPG) the sweep scales
+``position_gain``, the PD stiffness; for a torque controller (the learned policy) it scales ``torque_scale``, the
+actuator's strength (torque per unit of action), the torques clipped to the same limit (``torque_limit`` fixed
+at the controller's own scale) — so both are seen against a mismatched actuator on the same axes.
+``relative_progress`` = progress_return / mean progress_return at scale 1.0 for the same omega.
 """
 
 from __future__ import annotations
@@ -32,11 +34,13 @@ def sweep(controller, scales: Sequence[float], omegas, seeds, steps: int, execut
         base, key = float(kw["position_gain"]), "position_gain"
     else:
         base, key = float(kw.get("torque_scale", 1.0)), "torque_scale"
-    overrides = [{key: base * s} for s in scales]
+    overrides = ([{key: base * s} for s in scales] if key == "position_gain"
+                 else [{key: base * s, "torque_limit": base} for s in scales])  # the limit stays the robot's
     recs = evaluate(controller, omegas, seeds, steps, env_overrides=overrides, executor=executor, progress=progress)
     for r in recs:
         r["gain_scale"] = r[key] / base
         r["gain_kind"] = key
+        r["torque_limit"] = 1.0 if key == "position_gain" else base
     for w in {r["omega"] for r in recs}:
         ref = np.mean([r["progress_return"] for r in recs if r["omega"] == w and r["gain_scale"] == 1.0])
         for r in recs:

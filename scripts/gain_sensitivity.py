@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> None:
             summary["controllers"][c.name] = {"describe": describe, "gain_kind": recs[0]["gain_kind"],
                                               "by_omega": summarize(recs)}
     write_csv(all_recs, os.path.join(a.out, "sensitivity.csv"),
-              extra_columns=("gain_kind", "gain_scale", "relative_progress"))
+              extra_columns=("gain_kind", "gain_scale", "torque_limit", "relative_progress"))
     plots.sensitivity_plot(groups, os.path.join(a.out, "sensitivity.png"))
     atomic_write_json(os.path.join(a.out, "summary.json"), summary)
     for name, s in summary["controllers"].items():

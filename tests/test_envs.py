@@ -151,3 +151,21 @@ def test_position_mode_limits_are_the_simulated_ones_and_targets_beyond_them_are
         sa, sb = a.step(wild), b.step(np.clip(wild, a.action_space.low, a.action_space.high))
         np.testing.assert_array_equal(sa[0], sb[0])
         assert sa[1] == sb[1]
+
+
+def test_a_fixed_torque_limit_clips_a_stronger_actuator_and_leaves_a_weaker_one():
+    import numpy as np
+
+    from cpgbench.envs import make_env
+
+    a = np.array([0.2, -0.9, 0.5, 1.0, -0.3, 0.7, -1.0, 0.05])
+    torques = {}
+    for scale, limit in ((1.0, None), (3.0, None), (3.0, 1.0), (0.5, 1.0)):
+        env = make_env("AntBulletEnv-v0", torque_scale=scale, torque_limit=limit)
+        env.reset(seed=0)
+        torques[(scale, limit)] = env.step(a)[4]["torque"]
+        mx = env.unwrapped.max_torque
+        env.close()
+    np.testing.assert_allclose(torques[(3.0, None)], 3 * torques[(1.0, None)])  # stronger, the limit with it
+    np.testing.assert_allclose(torques[(3.0, 1.0)], np.clip(3 * mx * a, -mx, mx))  # stronger, the stock limit
+    np.testing.assert_allclose(torques[(0.5, 1.0)], 0.5 * torques[(1.0, None)])  # weaker: the limit never binds

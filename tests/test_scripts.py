@@ -55,7 +55,7 @@ def test_gain_sensitivity_quick_with_a_torque_controller(tiny, tmp_path):
     script("gain_sensitivity.py", "--cpg", tiny / "cpg" / "cpg.json", "--checkpoint", tiny / "cvae" / "checkpoint.pt",
            "--quick", "--workers", 0, "--out", tmp_path)
     cols = header(tmp_path / "sensitivity.csv")
-    assert {"position_gain", "gain_scale", "relative_progress", "torque_scale"} <= set(cols)
+    assert {"position_gain", "gain_scale", "relative_progress", "torque_scale", "torque_limit"} <= set(cols)
     s = json.loads((tmp_path / "summary.json").read_text())
     assert set(s["controllers"]) == {"cpg-thesis", "cvae"}
     assert (tmp_path / "sensitivity.png").exists()
