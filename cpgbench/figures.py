@@ -20,6 +20,7 @@ from cpgbench import plots
 from cpgbench.evaluator import read_csv
 from cpgbench.io import repo_relative
 from cpgbench.stats import mean_ci
+from cpgbench.zoo import cpg_gait
 
 FIGURE_IDS = ("Fig. 2.2", "Fig. 2.3", "Fig. 4.2", "Fig. 4.3", "Fig. 4.4", "Fig. 4.5")
 NO_SIMULATION = ("Fig. 2.2", "Fig. 2.3", "Fig. 4.2", "Fig. 4.4", "Fig. 4.5")
@@ -65,7 +66,7 @@ def entry_info(path: str) -> dict | None:
         cfg = _json(os.path.join(path, "cpg.json"))
         opt = cfg.get("optimize", {})
         info = {"kind": "CPG", "trained": [float(w) for w in opt.get("omegas", ())],
-                "what": (f"trot CPG, {cfg.get('config', {}).get('form', 'thesis')} form, CMA-ES "
+                "what": (f"{cpg_gait(cfg)} CPG, {cfg.get('config', {}).get('form', 'thesis')} form, CMA-ES "
                          f"{opt.get('generations', '?')} gen x {opt.get('popsize', '?')}")}
         read = ["cpg.json"]
     elif os.path.exists(os.path.join(path, "config.json")):

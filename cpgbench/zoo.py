@@ -61,10 +61,16 @@ def _family(entry: str) -> tuple[str, dict] | None:
     return None
 
 
+def cpg_gait(cpg_json: dict) -> str:
+    """The gait a stored cpg.json's CPG design makes (``baselines.cpg.DESIGNS``): the Ant's trot, the
+    HalfCheetah's bound."""
+    return "bound" if cpg_json.get("env", "AntBulletEnv-v0") == "HalfCheetahBulletEnv-v0" else "trot"
+
+
 def _what(family: str, cfg: dict) -> str:
     if family == "CPG":
         c = cfg.get("config", cfg)
-        return f"trot CPG, Eq. 2.1 {c.get('form', 'thesis')} form"
+        return f"{cpg_gait(cfg)} CPG, Eq. 2.1 {c.get('form', 'thesis')} form"
     if family == "plain PPO":
         return f"MLP PPO, {cfg['timesteps'] / 1e6:.2g}M steps"
     p = (f"U({cfg['omega_range'][0]:g}, {cfg['omega_range'][1]:g})" if cfg.get("omega_range")

@@ -9,7 +9,7 @@ from baselines.cpg import DT, FORMS, CPGConfig, CPGController, cpg_derivative, l
 from baselines.optimize import INITIAL_PARAMS, OptimizeConfig, optimize
 from cpgbench.envs import make_env
 from cpgbench.errors import CpgbenchError
-from cpgbench.evaluator import evaluate
+from cpgbench.evaluator import evaluate, read_csv
 
 ZOO = os.path.join(os.path.dirname(__file__), "..", "zoo")
 
@@ -92,13 +92,21 @@ def _shipped():
 
 @pytest.mark.sim
 @pytest.mark.parametrize("name", _shipped())
-def test_shipped_cpg_walks_at_every_omega_and_steps_at_its_cycle_frequency(name):
+def test_shipped_cpg_moves_forward_at_every_omega_and_does_what_its_stored_evaluation_says(name):
+    """Forward at every trained omega, without a fall, and the same episodes as its eval/eval.csv (reset seed 0):
+    progress and gait frequency; the Ant's trots step at their cycle frequency (the HalfCheetah's bound falls
+    behind it above omega 15, which its stored evaluation and README say)."""
     ctrl = load_cpg(os.path.join(ZOO, name, "cpg.json"))
+    stored = {r["omega"]: r for r in read_csv(os.path.join(ZOO, name, "eval", "eval.csv")) if r["seed"] == 0}
     recs = evaluate(ctrl, [10.0, 15.0, 20.0, 25.0], seeds=[0], steps=1000)
     for r in recs:
         assert not r["fell"], r["omega"]
         assert r["progress_return"] > 0, (r["omega"], r["progress_return"])
-        assert r["observed_omega"] == pytest.approx(r["cycle_omega"], rel=0.15), r["omega"]
+        s = stored[r["omega"]]
+        assert r["progress_return"] == pytest.approx(s["progress_return"], rel=0.02), r["omega"]
+        assert r["observed_omega"] == pytest.approx(s["observed_omega"], rel=0.02), r["omega"]
+        if ctrl.env_id == "AntBulletEnv-v0":
+            assert r["observed_omega"] == pytest.approx(r["cycle_omega"], rel=0.15), r["omega"]
 
 
 def _progress_300(ctrl, wrap, omega=25.0, seed=0):
