@@ -128,12 +128,22 @@ def _preset(stored, recipe: str):
     return table_defaults(stored.env_id, stored.variant, recipe, seed=stored.seed, workers=stored.workers)
 
 
-def test_the_default_procedures_runs_trained_with_the_default_config():
-    """checkpoint-selection/default-2e6: trained with what `train_learned.py` gives without options (the
-    clock-fixed preset), up to the seed and the env workers."""
+def test_the_earlier_default_procedures_runs_trained_with_the_clock_fixed_preset():
+    """checkpoint-selection/default-2e6: trained with what `train_learned.py` gave without options when they ran
+    (the clock-fixed preset), up to the seed and the env workers."""
+    for p, _, _, raw in _configs("checkpoint-selection/default-2e6"):
+        stored = _current(raw)
+        assert stored == _preset(stored, "clock-fixed"), p
+
+
+def test_the_fresh_seeds_trained_with_todays_default():
+    """default-procedure/fresh-seeds: trained with what `train_learned.py` gives without options (clock-gain4),
+    up to the seed and the env workers."""
     from learned.config import DEFAULT_RECIPE
 
-    for p, _, _, raw in _configs("checkpoint-selection/default-2e6"):
+    found = list(_configs("default-procedure/fresh-seeds", min_runs=2))
+    assert found
+    for p, _, _, raw in found:
         stored = _current(raw)
         assert stored == _preset(stored, DEFAULT_RECIPE), p
 
