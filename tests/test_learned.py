@@ -313,7 +313,7 @@ def test_observation_and_reward_normalizers_match_numpy_over_the_same_batches():
 
 
 # ---------------------------------------------------------------------------------------------- shipped zoo
-LEARNED_ENTRIES = sorted(os.path.dirname(p) for p in glob.glob(os.path.join(ROOT, "zoo", "*", "config.json")))
+LEARNED_ENTRIES = sorted(os.path.dirname(p) for p in glob.glob(os.path.join(ROOT, "zoo", "*", "checkpoint.pt")))
 
 
 @pytest.mark.parametrize("entry", LEARNED_ENTRIES, ids=[os.path.basename(p) for p in LEARNED_ENTRIES])
