@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 
 from cpgbench_scripts._cli import (
     CommandParser,
@@ -42,17 +43,21 @@ def main(argv: list[str] | None = None) -> None:
     a = make_parser().parse_args(argv)
     check_video_flags(a)
     ctrl = load_controller(a.controller, a.cpg if a.controller == "cpg" else a.checkpoint)
+    trained = set(getattr(ctrl, "trained_omegas", ()))
+    in_range = getattr(ctrl, "in_training_range", None)  # learned policies know their p(omega)'s support
+    if in_range is None:
+        lo, hi = (min(trained), max(trained)) if trained else (-float("inf"), float("inf"))
+        in_range = lambda w: lo <= w <= hi  # noqa: E731
+    outside = [w for w in a.omegas if not in_range(w)]
+    if outside:
+        print(f"warning: omega {', '.join(f'{w:g}' for w in outside)} lies outside what {ctrl.name} was trained / "
+              "optimized on; those rows are marked extrapolated", file=sys.stderr, flush=True)
     os.makedirs(a.out, exist_ok=True)
     n = len(a.omegas) * a.seeds
     bar, cb = progress_bar(n, f"evaluate {ctrl.name}")
     with make_executor(a.executor, a.workers) as ex:
         recs = evaluate(ctrl, a.omegas, range(a.seeds), a.steps, executor=ex, keep_trace=True, progress=cb)
     bar.close()
-    trained = set(getattr(ctrl, "trained_omegas", ()))
-    in_range = getattr(ctrl, "in_training_range", None)  # learned policies know their p(omega)'s support
-    if in_range is None:
-        lo, hi = (min(trained), max(trained)) if trained else (-float("inf"), float("inf"))
-        in_range = lambda w: lo <= w <= hi  # noqa: E731
     cont = getattr(getattr(ctrl, "cfg", None), "omega_range", None) is not None
     for r in recs:
         r["trained_omega"] = r["omega"] in trained or (cont and in_range(r["omega"]))

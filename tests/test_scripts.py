@@ -43,6 +43,9 @@ def test_evaluate_writes_csv_plot_and_gait_diagrams(tiny, tmp_path):
            "--seeds", 1, "--steps", 200, "--workers", 0, "--out", tmp_path, "--video", "--video-omega", 17.5,
            "--video-steps", 3)
     assert len(imageio.mimread(tmp_path / "video_cpg-thesis_omega17.5.mp4", memtest=False)) == 4
+    p = script("evaluate.py", "--controller", "cpg", "--cpg", tiny / "cpg" / "cpg.json", "--omegas", 40, "--seeds", 1,
+               "--steps", 20, "--workers", 0, "--out", tmp_path / "far")
+    assert "warning: omega 40 lies outside what cpg-thesis was trained / optimized on" in p.stderr
     cols = header(tmp_path / "eval.csv")
     for c in ("omega", "cycle_omega", "observed_omega", "progress_return", "mean_abs_torque", "fell",
               "trained_omega", "extrapolated"):
