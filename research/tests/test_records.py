@@ -141,7 +141,7 @@ def test_the_fresh_seeds_trained_with_todays_default():
     up to the seed and the env workers."""
     from learned.config import DEFAULT_RECIPE
 
-    found = list(_configs("default-procedure/fresh-seeds", min_runs=2))
+    found = list(_configs("default-procedure/fresh-seeds", min_runs=3))
     assert found
     for p, _, _, raw in found:
         stored = _current(raw)
