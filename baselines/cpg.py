@@ -54,13 +54,13 @@ such a flip.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from cpgbench.errors import CpgbenchError, check_omega
+from cpgbench.io import read_json
 from cpgbench.oscillator import FORMS, R0, euler_cycle, vector_field
 from cpgbench.robots import CONTROL_DT
 
@@ -331,13 +331,7 @@ class CPGController:
 def load_cpg(path: str, env_id: str | None = None) -> CPGController:
     """Load a ``cpg.json`` written by :func:`baselines.optimize.optimize` (its ``env`` picks the design; a file
     without one is the Ant's); one-line errors for bad files and for a file of another env than ``env_id``."""
-    try:
-        with open(path) as f:
-            data = json.load(f)
-    except FileNotFoundError:
-        raise CpgbenchError(f"CPG file not found: {path}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CpgbenchError(f"{path} is not a CPG JSON file ({exc})") from None
+    data = read_json(path, "CPG file not found: {path}", "{path} is not a CPG JSON file ({exc})")
     if not isinstance(data, dict) or "params" not in data or "config" not in data:
         raise CpgbenchError(f"{path} is not a cpg.json (needs 'params' and 'config')")
     file_env = data.get("env", ENV_ID)

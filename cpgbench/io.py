@@ -73,6 +73,18 @@ def _jsonable(o: Any):
     raise TypeError(f"not JSON serializable: {type(o)}")
 
 
+def read_json(path: str, not_found: str, malformed: str) -> Any:
+    """``path``'s JSON, or a one-line error: ``not_found`` (with ``{path}``) when it is missing, ``malformed``
+    (with ``{path}`` and ``{exc}``) when it is not JSON."""
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise CpgbenchError(not_found.format(path=path)) from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CpgbenchError(malformed.format(path=path, exc=exc)) from None
+
+
 def atomic_write_json(path: str, data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, default=_jsonable, allow_nan=True) + "\n")
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from cpgbench import plots
 from cpgbench.errors import CpgbenchError
-from cpgbench.io import atomic_write_json, atomic_write_text
+from cpgbench.io import atomic_write_json, atomic_write_text, read_json
 from cpgbench.robots import CONTROL_DT
 from cpgbench.stats import mean_ci, tracking
 
@@ -701,16 +701,8 @@ def rebuild_report(out: str) -> dict:
     """Write ``out``'s report.md, report.json and figures again from its stored ``eval_<name>.csv`` files and
     ``report.json`` (descriptions, trained omegas, control, per-omega notes), without simulating.  The gait
     diagrams need per-step traces the CSVs do not hold: those already there are kept (``figure_notes`` says)."""
-    import json
-
     path = os.path.join(out, "report.json")
-    try:
-        with open(path) as f:
-            old = json.load(f)
-    except FileNotFoundError:
-        raise CpgbenchError(f"nothing to rebuild: {path} not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CpgbenchError(f"{path} is not a report.json ({exc})") from None
+    old = read_json(path, "nothing to rebuild: {path} not found", "{path} is not a report.json ({exc})")
     ctrls = old.get("controllers") if isinstance(old, dict) else None
     if not isinstance(ctrls, dict) or not ctrls:
         raise CpgbenchError(f"{path} is not a report.json (no 'controllers')")

@@ -73,10 +73,6 @@ def build(a: argparse.Namespace):
     from baselines.optimize import OptimizeConfig, check_out
     from cpgbench.errors import CpgbenchError
 
-    limit = 4 * (os.cpu_count() or 1)
-    if a.workers < 0 or (a.executor == "local" and a.workers > limit):
-        raise CpgbenchError(f"--workers must be in 0..{limit} (4 x this machine's cores) for the "
-                            f"{a.executor} executor, got {a.workers}")
     for name in ("position_gain", "velocity_gain"):
         v = getattr(a, name)
         if not (math.isfinite(v) and v > 0):
