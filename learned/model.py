@@ -131,7 +131,9 @@ class Agent(nn.Module):
         return self.dist_from_input(self.input_from_mu(obs, mu, omega, clock_next))
 
     def dist_from_input(self, x: torch.Tensor) -> Normal:
-        return Normal(self.policy(x), self.log_std.exp().expand(x.shape[0], -1))
+        # no argument validation: it checks every construction and log_prob (several tensor ops each, on every
+        # collection step and minibatch); a non-finite action is refused by the env itself
+        return Normal(self.policy(x), self.log_std.exp().expand(x.shape[0], -1), validate_args=False)
 
     def value(self, obs: torch.Tensor, omega: torch.Tensor) -> torch.Tensor:
         x = obs if self.rep is None else torch.cat([obs, self.scale_omega(omega)], -1)

@@ -66,10 +66,9 @@ def _encodings(agent: Agent, m: dict[str, torch.Tensor]):
     return enc_mu[:n], enc_logstd[:n], enc_mu[n:]
 
 
-def _minibatch_loss(agent: Agent, b: dict, idx: torch.Tensor, cfg: TrainConfig,
-                    extensions: Sequence[Extension], stats: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The minibatch's total loss (its parts added to ``stats``), its new log-probs and ratio."""
-    m = {k: v[idx] for k, v in b.items()}
+def _minibatch_loss(agent: Agent, m: dict, cfg: TrainConfig, extensions: Sequence[Extension],
+                    stats: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The minibatch ``m``'s total loss (its parts added to ``stats``), its new log-probs and ratio."""
     obs, w, clock = m["obs"], m["omega"], m.get("clock")
     mu, logstd, mu_prev = _encodings(agent, m)
     dist = agent.dist_from_mu(obs, agent.policy_encoding(obs, w, mu), w, m.get("clock_next"))
@@ -96,32 +95,44 @@ def _minibatch_loss(agent: Agent, b: dict, idx: torch.Tensor, cfg: TrainConfig,
     return loss, logp, ratio
 
 
+def clip_groups(agent: Agent, extensions: Sequence[Extension]) -> list[list[torch.nn.Parameter]]:
+    """The parameter groups whose gradients are clipped together: the agent's own, then each extension's."""
+    prefixes = tuple(p for ext in extensions for p in ext.prefixes())
+    own = [p for name, p in agent.named_parameters() if not name.startswith(prefixes)]
+    return [own] + [list(getattr(agent, name).parameters()) for ext in extensions for name in ext.module_names]
+
+
+def minibatch_step(agent: Agent, opt: torch.optim.Optimizer, m: dict, cfg: TrainConfig,
+                   extensions: Sequence[Extension], groups: list, stats: dict) -> None:
+    """One gradient step on the minibatch ``m`` (a dict of the flat rollout's fields, as :meth:`Rollout.flat`):
+    loss, backward, clipping per group (:func:`clip_groups`), optimizer step; its diagnostics added to ``stats``."""
+    loss, logp, ratio = _minibatch_loss(agent, m, cfg, extensions, stats)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    for params in groups:
+        torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+    opt.step()
+    with torch.no_grad():
+        log_ratio = logp - m["logp"]
+        stats["approx_kl"] += float(((log_ratio.exp() - 1) - log_ratio).mean())
+        stats["clip_frac"] += float(((ratio - 1).abs() > cfg.clip).float().mean())
+
+
 def ppo_update(agent: Agent, opt: torch.optim.Optimizer, ro: Rollout, cfg: TrainConfig, gen: torch.Generator,
                extensions: Sequence[Extension] = ()) -> dict[str, float]:
-    """``epochs`` passes of ``minibatches`` minibatches; returns mean losses and diagnostics.  Each extension's
-    modules are clipped on their own, the rest of the agent together (:mod:`learned.extensions.base`)."""
+    """``epochs`` passes of ``minibatches`` minibatches (:func:`minibatch_step`); returns mean losses and
+    diagnostics.  Each extension's modules are clipped on their own, the rest of the agent together
+    (:mod:`learned.extensions.base`)."""
     b = ro.flat()
     n = b["obs"].shape[0]
     mb = n // cfg.minibatches
     stats = dict.fromkeys(STAT_KEYS, 0.0)
-    prefixes = tuple(p for ext in extensions for p in ext.prefixes())
-    own = [p for name, p in agent.named_parameters() if not name.startswith(prefixes)]
-    groups = [list(getattr(agent, name).parameters()) for ext in extensions for name in ext.module_names]
-    count = 0
+    groups = clip_groups(agent, extensions)
     for _ in range(cfg.epochs):
         perm = torch.randperm(n, generator=gen)
+        shuffled = {k: v[perm] for k, v in b.items()}  # one gather per epoch; each minibatch is then a view
         for i in range(cfg.minibatches):
-            idx = perm[i * mb : (i + 1) * mb]
-            loss, logp, ratio = _minibatch_loss(agent, b, idx, cfg, extensions, stats)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(own, cfg.max_grad_norm)
-            for params in groups:
-                torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
-            opt.step()
-            with torch.no_grad():
-                log_ratio = logp - b["logp"][idx]
-                stats["approx_kl"] += float(((log_ratio.exp() - 1) - log_ratio).mean())
-                stats["clip_frac"] += float(((ratio - 1).abs() > cfg.clip).float().mean())
-            count += 1
+            minibatch_step(agent, opt, {k: v[i * mb : (i + 1) * mb] for k, v in shuffled.items()}, cfg, extensions,
+                           groups, stats)
+    count = cfg.epochs * cfg.minibatches
     return {k: v / count for k, v in stats.items()}

@@ -234,7 +234,7 @@ class Trainer:
         return project_to_cycle(mu.numpy().astype(float), self.cfg.r0)
 
     # ------------------------------------------------------------------ collect
-    @torch.no_grad()
+    @torch.inference_mode()  # no autograd bookkeeping at all: the rollout leaves as numpy arrays
     def collect(self) -> tuple[Rollout, dict]:
         """One rollout of ``n_steps`` steps per env, and what it logs."""
         cfg = self.cfg

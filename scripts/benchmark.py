@@ -1,16 +1,27 @@
 #!/usr/bin/env python
 """Speed, measured side by side in one run on this machine: env-steps/s and the ratios that matter.
 
-Rows: stock env vs fast env (one process); 8 envs in-process vs over W workers; this project's PPO (mlp, cvae)
-vs Stable-Baselines3 PPO with the same networks and Table 4.1 settings (needs the `bench` extra); CPG
-evaluations/s with 1 and 2 workers; peak RSS.  `--quick` runs a smaller version of each row (< 1 minute).
+Rows: stock env vs fast env (one process); 8 envs in-process vs over W workers; training, each a whole command
+as a user runs it (start-up, checkpoints and the final plot included): `train_learned.py` with its default recipe
+and with `--variant mlp` against Stable-Baselines3 PPO with the same networks and Table 4.1 settings
+(`sb3_reference.py`, needs the `bench` extra), on a short run and a long one; the default recipe at 2 workers and
+in one process beside a busy neighbour process; CPG evaluations/s with 1 and 2 workers; peak RSS.
+
+The long run is extrapolated from the short one and stated so: the short command's whole wall time plus the
+remaining steps at its steady rate (its log's env steps over wall time from the third update on, checkpoints
+included).  `--quick` runs a smaller version of each row (a smoke run, about two minutes).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import os
 import resource
+import subprocess
+import sys
+import tempfile
 import time
 
 from cpgbench_scripts._cli import CommandParser, HelpFormatter, run, worker_count
@@ -58,65 +69,77 @@ def vec_rate(env_id: str, workers: int, steps: int, n: int = 8) -> float:
     return (steps // n) * n / dt
 
 
-def ours_ppo_rate(variant: str, timesteps: int, workers: int, recipe: str = "thesis") -> dict:
-    import tempfile
-
-    from learned.config import table_defaults
-    from learned.trainer import Trainer
-
-    cfg = table_defaults("AntBulletEnv-v0", variant, recipe=recipe, timesteps=timesteps, workers=workers,
-                         checkpoint_every=10**6)
-    with tempfile.TemporaryDirectory() as d:
-        tr = Trainer(cfg, d, progress=False)
-        tr.train()
-        rows = tr._rows
-    # the training loop's own time (collect + update per update), not process start-up or the final plot
-    upd = sum(r["update_s"] for r in rows)
-    loop = upd + sum(r["collect_s"] for r in rows)
-    return {"steps_per_s": timesteps / loop, "update_s_per_sample": upd / timesteps}
+HERE = os.path.dirname(os.path.abspath(__file__))
+LONG_STEPS = 1_000_000  # the long run: the MLP reference's budget
 
 
-def _sb3_env():
-    import gymnasium
-    import pybullet_envs_gymnasium  # noqa: F401
-
-    return gymnasium.make("AntBulletEnv-v0")
-
-
-def sb3_ppo_rate(timesteps: int, workers: int) -> dict | None:
-    try:
-        import torch
-        from stable_baselines3 import PPO
-        from stable_baselines3.common.env_util import make_vec_env
-        from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
-    except ImportError:
-        return None
-    torch.set_num_threads(1)
-    # SB3's own best here: its SubprocVecEnv pays a pipe round trip per env per step, slower than in-process
-    cls = SubprocVecEnv if workers < 0 else DummyVecEnv
-    venv = VecNormalize(make_vec_env(_sb3_env, n_envs=8, seed=0, vec_env_cls=cls))
-    model = PPO("MlpPolicy", venv, n_steps=512, batch_size=128, n_epochs=10, learning_rate=5e-5, clip_range=0.2,
-                gae_lambda=0.95, gamma=0.99, seed=0, verbose=0,
-                policy_kwargs=dict(net_arch=dict(pi=[256, 256], vf=[64, 64]), activation_fn=torch.nn.Tanh))
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class CollectTimer(BaseCallback):
-        collect = 0.0
-
-        def _on_rollout_start(self):
-            self._t = time.perf_counter()
-
-        def _on_rollout_end(self):
-            CollectTimer.collect += time.perf_counter() - self._t
-
-        def _on_step(self):
-            return True
-
+def command_run(script: str, args: list[str], out: str) -> dict:
+    """Run ``scripts/<script>`` as a user would (a fresh process, ``--out out``); its wall time and its log rows
+    (``out/progress.csv``: env steps and the wall time at each update)."""
     t0 = time.perf_counter()
-    model.learn(total_timesteps=timesteps, callback=CollectTimer())
-    dt = time.perf_counter() - t0
-    venv.close()
-    return {"steps_per_s": timesteps / dt, "update_s_per_sample": (dt - CollectTimer.collect) / timesteps}
+    proc = subprocess.run([sys.executable, os.path.join(HERE, script), *args, "--out", out],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode:
+        raise RuntimeError(f"{script} failed: {proc.stderr.strip().splitlines()[-1:]}")
+    with open(os.path.join(out, "progress.csv")) as f:
+        rows = [(int(float(r["timesteps"])), float(r["wall_s"])) for r in csv.DictReader(f)]
+    return {"wall_s": wall, "rows": rows}
+
+
+def rates(run: dict, steps: int, long_steps: int = LONG_STEPS) -> tuple[float, float]:
+    """(short, long) env-steps/s of a command run of ``steps`` steps: the short one measured (its whole wall time),
+    the long one extrapolated (the short run's wall time plus ``long_steps - steps`` at the steady rate of its log
+    from the third update on)."""
+    (s0, w0), (s1, w1) = run["rows"][min(2, len(run["rows"]) - 2)], run["rows"][-1]
+    steady = (s1 - s0) / (w1 - w0)
+    return steps / run["wall_s"], long_steps / (run["wall_s"] + (long_steps - steps) / steady)
+
+
+def training_rows(add, steps: int, workers: int) -> None:
+    """Ours (default recipe, MLP) against SB3, short and long, each a whole command."""
+    common = ["--timesteps", str(steps), "--workers", str(workers)]
+    runs = {}
+    with tempfile.TemporaryDirectory() as d:
+        try:
+            import stable_baselines3  # noqa: F401
+
+            runs["SB3 PPO (MLP)"] = command_run("sb3_reference.py", ["--timesteps", str(steps)], os.path.join(d, "sb3"))
+        except ImportError:
+            print("Stable-Baselines3 not installed: pip install -e '.[bench]' for the SB3 rows")
+        runs["ours mlp"] = command_run("train_learned.py", [*common, "--variant", "mlp"], os.path.join(d, "mlp"))
+        runs["ours default recipe"] = command_run("train_learned.py", common, os.path.join(d, "default"))
+    r = {name: rates(run, steps) for name, run in runs.items()}
+    for name, (short, long) in r.items():
+        add(f"train {name}, {steps:,} steps (short, measured)", short)
+        add(f"train {name}, {LONG_STEPS:,} steps (long, extrapolated)", long)
+    if "SB3 PPO (MLP)" in r:
+        sb3 = r["SB3 PPO (MLP)"]
+        for name in ("ours mlp", "ours default recipe"):
+            add(f"ratio {name} / SB3, short", r[name][0] / sb3[0], "x")
+            add(f"ratio {name} / SB3, long", r[name][1] / sb3[1], "x")
+
+
+def busy_neighbour_rows(add, steps: int, workers: int, wait_s: float) -> None:
+    """The default recipe at ``workers`` workers and in one process, beside one busy process (a spin loop,
+    started ``wait_s`` seconds before, so that the load average shows it as a long job would)."""
+    spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        t0 = time.time()
+        while time.time() - t0 < wait_s and os.getloadavg()[0] < 0.9:
+            time.sleep(2)
+        with tempfile.TemporaryDirectory() as d:
+            out = {}
+            for w in (workers, 0):
+                run = command_run("train_learned.py", ["--timesteps", str(steps), "--workers", str(w)],
+                                  os.path.join(d, f"w{w}"))
+                out[w] = steps / run["wall_s"]
+    finally:
+        spin.kill()
+        spin.wait()
+    add(f"busy neighbour: default recipe, {workers} workers, {steps:,} steps", out[workers])
+    add(f"busy neighbour: default recipe, in-process (--workers 0), {steps:,} steps", out[0])
+    add(f"busy neighbour: ratio {workers} workers / in-process", out[workers] / out[0], "x")
 
 
 def cpg_rate(workers: int, popsize: int, steps: int) -> float:
@@ -147,7 +170,7 @@ def main(argv: list[str] | None = None) -> None:
     a = make_parser().parse_args(argv)
     q = a.quick
     env_steps, vec_steps = (2000, 2000) if q else (10000, 16000)
-    ppo_steps = 8192 if q else 81920
+    ppo_steps, busy_steps = (16384, 8192) if q else (49152, 16384)
     rows = []
 
     def add(name, value, unit="env-steps/s"):
@@ -163,20 +186,8 @@ def main(argv: list[str] | None = None) -> None:
     add("Ant 8 envs in-process", v0)
     add(f"Ant 8 envs over {a.workers} workers", vw)
     add(f"ratio {a.workers} workers / in-process", vw / v0, "x")
-    sb3 = sb3_ppo_rate(ppo_steps, a.workers)
-    # the CVAE twice: Table 4.2's recipe as printed (encodes o_t and o_{t-1}) and the default clock recipe
-    for variant, recipe, name in (("mlp", "thesis", "mlp"), ("cvae", "thesis", "cvae"),
-                                  ("cvae", "clock", "cvae-clock")):
-        r = ours_ppo_rate(variant, ppo_steps, a.workers, recipe)
-        add(f"PPO ours {name} (training)", r["steps_per_s"])
-        add(f"PPO ours {name} update time per sample", r["update_s_per_sample"] * 1e6, "us")
-        if sb3:
-            add(f"ratio ours {name} / SB3", r["steps_per_s"] / sb3["steps_per_s"], "x")
-    if sb3:
-        add("PPO Stable-Baselines3 (training)", sb3["steps_per_s"])
-        add("PPO Stable-Baselines3 update time per sample", sb3["update_s_per_sample"] * 1e6, "us")
-    else:
-        print("Stable-Baselines3 not installed: pip install -e '.[bench]' for the SB3 rows")
+    training_rows(add, ppo_steps, a.workers)
+    busy_neighbour_rows(add, busy_steps, a.workers, 10 if q else 90)
     pop = 8 if q else 12
     c1, c2 = cpg_rate(1, pop, 1000), cpg_rate(2, pop, 1000)
     add("CPG candidates/s, 1 worker", c1[0], "cand/s")

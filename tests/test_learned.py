@@ -282,6 +282,61 @@ def test_ppo_update_takes_one_clipped_step_on_the_loss_by_hand():
         torch.testing.assert_close(p.detach(), p0 - got)  # SGD at rate 1: minus that gradient
 
 
+@pytest.mark.parametrize("variant,recipe", [("mlp", "thesis"), ("cvae", "clock-gain4"), ("cvae", "thesis")])
+def test_ppo_update_equals_the_plain_minibatch_loop_bit_for_bit(variant, recipe):
+    """The update's shortcuts (one shuffle per epoch then minibatch views, Normal without argument validation)
+    change no number: it leaves exactly the weights and Adam state of the plain loop — each minibatch gathered from
+    the flat rollout by its indices, the policy's Normal validated, each group clipped by
+    ``torch.nn.utils.clip_grad_norm_``."""
+    from torch.distributions import Normal
+
+    from learned.extensions import make_extensions
+    from learned.ppo import STAT_KEYS, Rollout, _minibatch_loss, clip_groups, ppo_update
+    from learned.trainer import make_optimizer
+
+    cfg = table_defaults("AntBulletEnv-v0", variant, recipe=recipe, num_envs=2, n_steps=32, minibatches=4, epochs=2)
+    T, N, d = cfg.n_steps, cfg.num_envs, 28
+    rng = np.random.default_rng(3)
+    obs = rng.normal(size=(T, N, d))
+    clock = rng.normal(size=(T, N, d)) if cfg.recipe == "clock" else None
+    ro = Rollout(obs, np.roll(obs, 1, 0), (rng.uniform(size=(T, N)) > 0.1).astype(float),
+                 rng.choice(np.array(cfg.omegas), size=(T, N, 1)), rng.normal(size=(T, N, 8)),
+                 rng.normal(-8, 1, size=(T, N)), rng.normal(size=(T, N)), rng.normal(size=(T, N)),
+                 rng.normal(size=(T, N)), clock, None if clock is None else np.roll(clock, -1, 0))
+
+    def fresh():
+        torch.manual_seed(0)
+        exts = make_extensions(cfg)
+        agent = build_agent(cfg, exts)
+        return agent, make_optimizer(agent, cfg.lr), exts
+
+    agent, opt, exts = fresh()
+    torch.manual_seed(1)
+    ppo_update(agent, opt, ro, cfg, torch.Generator().manual_seed(0), exts)
+
+    ref, ref_opt, ref_exts = fresh()
+    validated = ref.dist_from_input
+    ref.dist_from_input = lambda x: Normal(validated(x).loc, validated(x).scale, validate_args=True)
+    torch.manual_seed(1)
+    b, gen, stats = ro.flat(), torch.Generator().manual_seed(0), dict.fromkeys(STAT_KEYS, 0.0)
+    n = b["obs"].shape[0]
+    mb = n // cfg.minibatches
+    for _ in range(cfg.epochs):
+        perm = torch.randperm(n, generator=gen)
+        for i in range(cfg.minibatches):
+            idx = perm[i * mb:(i + 1) * mb]
+            loss, _, _ = _minibatch_loss(ref, {k: v[idx] for k, v in b.items()}, cfg, ref_exts, stats)
+            ref_opt.zero_grad(set_to_none=True)
+            loss.backward()
+            for params in clip_groups(ref, ref_exts):
+                torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+            ref_opt.step()
+    for (name, p), q in zip(agent.named_parameters(), ref.parameters()):
+        assert torch.equal(p, q), name
+    for s1, s2 in zip(opt.state_dict()["state"].values(), ref_opt.state_dict()["state"].values()):
+        assert all(torch.equal(s1[k], s2[k]) for k in s1)
+
+
 def test_observation_and_reward_normalizers_match_numpy_over_the_same_batches():
     from learned.normalize import Normalizer
 
