@@ -1,16 +1,19 @@
 """Joint-space CPGs, one per robot: coupled Eq. 2.1 oscillators mapped to joint target angles and tracked by
-PyBullet ``POSITION_CONTROL`` (thesis Sec. 4.4).  :data:`DESIGNS` holds one :class:`CPGDesign` per env: a trot
-for AntBulletEnv-v0, a bound for HalfCheetahBulletEnv-v0.
+PyBullet ``POSITION_CONTROL`` (thesis Sec. 4.4).  :data:`DESIGNS` holds one default :class:`CPGDesign` per
+env: a trot for AntBulletEnv-v0, a bound for HalfCheetahBulletEnv-v0; :data:`GAITS` holds every (env, gait):
+the Ant's trot, pace, bound and walk, the HalfCheetah's bound.
 
 Oscillators.  Oscillator i has a state s_i = (x_i, y_i) obeying
 
-    s_i' = F_omega(s_i) + c * sum_{j != i} (K_ij s_j - s_i),        K_ij = +1 (in phase) or -1 (anti-phase)
+    s_i' = F_omega(s_i) + c * sum_{j != i} (R(theta_i - theta_j) s_j - s_i)
 
 where F_omega is Eq. 2.1 (:func:`cpgbench.oscillator.vector_field`, ``alpha = omega/25``, ``r0 = 2.4``, either
-form).  The coupling is a diffusive phase coupling (equivalent in effect to Righetti & Ijspeert 2008's
-coupling through a +/-1 gait matrix): it pulls s_j towards s_i where K_ij = +1 and towards -s_i (half a period
-away) where K_ij = -1, and it *vanishes* on the gait (s_j = K_ij s_i for every pair), so once locked every
-oscillator runs on Eq. 2.1's own limit cycle and the gait frequency is the oscillator's.  Each control step
+form), R is the 2-D rotation and theta_i the gait's phase of oscillator i (``CPGDesign.phases``).  The
+coupling is a diffusive phase coupling (equivalent in effect to Righetti & Ijspeert 2008's coupling through a
+gait matrix): it pulls s_i towards s_j rotated by the gait's phase offset theta_i - theta_j, and it *vanishes*
+on the gait (s_i = R(theta_i - theta_j) s_j for every pair), so once locked every oscillator runs on Eq. 2.1's
+own limit cycle and the gait frequency is the oscillator's.  Where the offsets are 0 or pi (the trot, the pace,
+both bounds) R is +-1: K_ij = +1 in phase, -1 half a period apart.  Each control step
 (dt = 0.0165 s) is integrated by ``substeps`` explicit Euler steps; :meth:`CPGController.cycle_omega` is the
 angular frequency of that discrete map's invariant circle (:func:`cpgbench.oscillator.euler_cycle`), which
 approaches ``cycle_frequency`` as substeps grow.
@@ -30,6 +33,19 @@ joints' limits (Box(lower, upper), :func:`cpgbench.envs.joint_limits`: hips [-0.
 [0.52, 1.75] or [-1.75, -0.52]).  :data:`PARAM_BOUNDS` let the targets go past the limits (the shipped
 ``zoo/cpg-thesis`` asks for up to 0.16 rad more at the hips; ``zoo/cpg-angular`` stays inside); the env clips
 every target to the limits itself, so a ``gymnasium.wrappers.ClipAction`` in front of it changes nothing.
+
+Ant: the other gaits.  The same four oscillators, parameters and mapping; only the coupling's phases differ.
+A phase theta_i means leg i runs theta_i ahead of a leg at phase 0 (the oscillators turn counter-clockwise,
+the phase arctan2(y, x) grows with time).  In action order (LF, LH, RH, RF):
+
+    trot  (0, pi, 0, pi)          the diagonals (LF, RH) and (LH, RF) in phase, half a period apart
+    pace  (0, 0, pi, pi)          the same-side legs in phase, left and right half a period apart
+    bound (0, pi, pi, 0)          the front legs in phase, the hind legs in phase, half a period apart
+    walk  (0, pi/2, -pi/2, pi)    a four-beat lateral-sequence walk, each leg a quarter period after the
+                                  previous: LH, LF, RH, RF
+
+Each starts on its gait: leg i at (cos theta_i, sin theta_i) * r0.  The trot runs :func:`_trot_step`, the
+other gaits the general :func:`_gait_step` (the same equations, any phases).
 
 HalfCheetah: the bound.  Two oscillators, back leg (b) and front leg (f), K_bf = K_fb = -1: s_f is pulled
 towards -s_b and s_b towards -s_f, so the coupling c * (-s_f - s_b) vanishes on the bound (the legs half a
@@ -54,8 +70,10 @@ such a flip.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+from functools import partial
 
 import numpy as np
 
@@ -69,8 +87,14 @@ HIP_SIGN = np.array([-1.0, -1.0, 1.0, 1.0])
 ANKLE_SIGN = np.array([1.0, -1.0, -1.0, 1.0])
 FRONT = np.array([True, False, False, True])  # legs 1 (LF) and 4 (RF)
 DIAGONAL = np.array([0, 1, 0, 1])  # legs 1, 3 on one diagonal; 2, 4 on the other
-TROT_K = np.where(DIAGONAL[:, None] == DIAGONAL[None, :], 1.0, -1.0) - np.eye(4) * 1.0  # diag unused
-BOUND_K = np.array([[0.0, -1.0], [-1.0, 0.0]])  # back and front leg half a period apart
+# each gait's phases theta_i (rad), in action order: the Ant's (LF, LH, RH, RF), the HalfCheetah's (back, front)
+ANT_GAIT_PHASES: dict[str, tuple[float, ...]] = {
+    "trot": (0.0, np.pi, 0.0, np.pi),  # the diagonals (LF, RH), (LH, RF) in phase, half a period apart
+    "pace": (0.0, 0.0, np.pi, np.pi),  # left (LF, LH) and right (RH, RF) half a period apart
+    "bound": (0.0, np.pi, np.pi, 0.0),  # front (LF, RF) and hind (LH, RH) half a period apart
+    "walk": (0.0, np.pi / 2, -np.pi / 2, np.pi),  # lateral sequence LH, LF, RH, RF, a quarter period apart
+}
+BOUND_PHASES = (0.0, np.pi)  # the HalfCheetah's back and front leg half a period apart
 DT = CONTROL_DT  # s, the control step
 
 # name: (low, high): every optimized parameter is bounded; CMA-ES searches them scaled to [0, 1]
@@ -127,8 +151,12 @@ class CPGConfig:
     substeps: int = 10
     position_gain: float = 0.3
     velocity_gain: float = 0.5
+    gait: str = ""  # the coupling (GAITS); "" = the env's default design (DESIGNS)
 
     def __post_init__(self):
+        known = sorted({g for _, g in GAITS})
+        if not isinstance(self.gait, str) or (self.gait and self.gait not in known):
+            raise CpgbenchError(f"unknown gait {self.gait!r}; gaits: {', '.join(known)}")
         if self.form not in FORMS:
             raise CpgbenchError(f"unknown oscillator form {self.form!r}; choose one of {', '.join(FORMS)}")
         if not (self.position_gain > 0) or not np.isfinite(self.position_gain):
@@ -178,6 +206,34 @@ def _bound_step(state: np.ndarray, omega: float, cfg: CPGConfig) -> np.ndarray:
     return np.array([[zb.real, zb.imag], [zf.real, zf.imag]])
 
 
+def _unit(theta: float) -> complex:
+    """e^(i theta), exact at multiples of pi/2 (in floating point sin(pi) is 1.2e-16, not 0)."""
+    c, s = math.cos(theta), math.sin(theta)
+    return complex(0.0 if abs(c) < 1e-12 else c, 0.0 if abs(s) < 1e-12 else s)
+
+
+def _gait_step(state: np.ndarray, omega: float, cfg: CPGConfig, phases: tuple[float, ...] = ()) -> np.ndarray:
+    """``substeps`` Euler steps of any gait's :func:`cpg_derivative` over one control step, inlined like
+    :func:`_trot_step`: with e_i = e^(i theta_i) and the gait-aligned sum S = sum_j conj(e_j) z_j, the coupling
+    sum_{j != i} (e_i conj(e_j) z_j - z_i) is e_i S - n z_i.  ``tests/test_gaits.py`` checks it against
+    :func:`cpg_derivative` for every gait."""
+    h, c, r0sq, a = DT / cfg.substeps, cfg.coupling, cfg.r0 * cfg.r0, omega / 25.0
+    tw = omega if cfg.form == "thesis" else omega * cfg.r0
+    rot = [_unit(t) for t in phases]
+    back = [e.conjugate() for e in rot]
+    n = float(len(rot))
+    zs = [complex(x, y) for x, y in state]
+    for _ in range(cfg.substeps):
+        S = sum(b * z for b, z in zip(back, zs))
+        new = []
+        for z, e in zip(zs, rot):
+            r2 = z.real * z.real + z.imag * z.imag + 1e-12
+            r = r2**0.5
+            new.append(z + h * (complex(a * (r0sq - r2) / r, tw / r) * z + c * (e * S - n * z)))
+        zs = new
+    return np.array([[z.real, z.imag] for z in zs])
+
+
 def _trot_mapping(p: dict[str, float], r0: float) -> tuple:
     return (HIP_SIGN * np.where(FRONT, p["hip_offset_front"], p["hip_offset_hind"]),
             HIP_SIGN * np.where(FRONT, p["hip_amp_front"], p["hip_amp_hind"]) / r0,
@@ -211,17 +267,17 @@ def _bound_targets(m: tuple, state: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class CPGDesign:
-    """One robot's CPG: its oscillators' coupling and initial state, its parameters, and their mapping to joint
-    targets.  ``step`` is the exact fast Euler step of :func:`cpg_derivative` (``state, omega, config ->
-    state``); ``mapping(params, r0)`` precomputes what ``targets(mapped, state)`` needs for the action."""
+    """One robot's CPG: its oscillators' gait phases (the coupling and the initial state), its parameters, and
+    their mapping to joint targets.  ``step`` is the exact fast Euler step of :func:`cpg_derivative` (``state,
+    omega, config -> state``); ``mapping(params, r0)`` precomputes what ``targets(mapped, state)`` needs for
+    the action."""
 
     env_id: str
-    gait: str  # "trot", "bound": the header of a run, the docs
+    gait: str  # "trot", "pace", "bound", "walk": the header of a run, the docs
     name: str  # a controller's and a run's name: f"{name}-{form}"
     param_bounds: dict[str, tuple[float, float]]
     initial_params: dict[str, float]
-    initial_unit_state: tuple[tuple[float, float], ...]  # on the unit circle; times r0 at reset
-    coupling_matrix: tuple[tuple[float, ...], ...]  # K_ij, zero diagonal
+    phases: tuple[float, ...]  # theta_i (rad): the coupling pulls s_i towards R(theta_i - theta_j) s_j
     step: Callable[[np.ndarray, float, CPGConfig], np.ndarray]
     mapping: Callable[[dict[str, float], float], tuple]
     targets: Callable[[tuple, np.ndarray], np.ndarray]
@@ -231,25 +287,59 @@ class CPGDesign:
         return tuple(self.param_bounds)
 
     @property
-    def k(self) -> np.ndarray:
-        return np.array(self.coupling_matrix)
+    def initial_unit_state(self) -> tuple[tuple[float, float], ...]:
+        """Each oscillator at its phase on the unit circle (times r0 at reset): on the gait."""
+        return tuple((z.real, z.imag) for z in map(_unit, self.phases))
+
+    @property
+    def rotations(self) -> np.ndarray:
+        """(n, n, 2, 2): R(theta_i - theta_j), zero on the diagonal (exactly +-1 for offsets of 0 and pi)."""
+        n = len(self.phases)
+        out = np.zeros((n, n, 2, 2))
+        for i, ti in enumerate(self.phases):
+            for j, tj in enumerate(self.phases):
+                if i != j:
+                    e = _unit(ti - tj)
+                    out[i, j] = [[e.real, -e.imag], [e.imag, e.real]]
+        return out
 
 
-DESIGNS: dict[str, CPGDesign] = {d.env_id: d for d in (
-    CPGDesign("AntBulletEnv-v0", "trot", "cpg", PARAM_BOUNDS, TROT_INITIAL_PARAMS,
-              ((1.0, 0.0), (-1.0, 0.0), (1.0, 0.0), (-1.0, 0.0)), tuple(map(tuple, TROT_K)),
-              _trot_step, _trot_mapping, _trot_targets),
+def _ant_gait(gait: str, name: str, step=None) -> CPGDesign:
+    phases = ANT_GAIT_PHASES[gait]
+    return CPGDesign("AntBulletEnv-v0", gait, name, PARAM_BOUNDS, TROT_INITIAL_PARAMS, phases,
+                     step or partial(_gait_step, phases=phases), _trot_mapping, _trot_targets)
+
+
+# every (env, gait); the Ant's gaits share the trot's parameters, starting point and mapping
+GAITS: dict[tuple[str, str], CPGDesign] = {(d.env_id, d.gait): d for d in (
+    _ant_gait("trot", "cpg", _trot_step),
+    _ant_gait("pace", "cpg-pace"),
+    _ant_gait("bound", "cpg-bound"),
+    _ant_gait("walk", "cpg-walk"),
     CPGDesign("HalfCheetahBulletEnv-v0", "bound", "cpg-halfcheetah", BOUND_PARAM_BOUNDS, BOUND_INITIAL_PARAMS,
-              ((1.0, 0.0), (-1.0, 0.0)), tuple(map(tuple, BOUND_K)), _bound_step, _bound_mapping, _bound_targets),
+              BOUND_PHASES, _bound_step, _bound_mapping, _bound_targets),
 )}
+# each env's default design
+DESIGNS: dict[str, CPGDesign] = {env: GAITS[env, gait] for env, gait in (
+    ("AntBulletEnv-v0", "trot"), ("HalfCheetahBulletEnv-v0", "bound"))}
 
 
-def cpg_design(env_id: str) -> CPGDesign:
-    """The CPG of ``env_id``, or a one-line error naming the envs that have one."""
+def gaits(env_id: str) -> tuple[str, ...]:
+    """The gaits defined for ``env_id``, its default first."""
+    return tuple(g for e, g in GAITS if e == env_id)
+
+
+def cpg_design(env_id: str, gait: str | None = None) -> CPGDesign:
+    """The CPG of ``env_id`` with ``gait`` (None or "": the env's default), or a one-line error naming the envs
+    that have one or the env's gaits."""
     if env_id not in DESIGNS:
         raise CpgbenchError(f"no CPG is defined for {env_id!r}; CPGs: "
                             + ", ".join(f"{d.env_id} ({d.gait})" for d in DESIGNS.values()))
-    return DESIGNS[env_id]
+    if not gait:
+        return DESIGNS[env_id]
+    if (env_id, gait) not in GAITS:
+        raise CpgbenchError(f"no {gait!r} gait is defined for {env_id}; its gaits: {', '.join(gaits(env_id))}")
+    return GAITS[env_id, gait]
 
 
 def params_from_unit(z: np.ndarray, env_id: str = ENV_ID) -> dict[str, float]:
@@ -264,11 +354,12 @@ def params_to_unit(params: dict[str, float], env_id: str = ENV_ID) -> np.ndarray
 
 
 def cpg_derivative(s: np.ndarray, omega: float, cfg: CPGConfig, env_id: str = ENV_ID) -> np.ndarray:
-    """s: (n, 2) oscillator states -> (n, 2) derivatives (Eq. 2.1 per oscillator + the gait's coupling)."""
-    k = cpg_design(env_id).k
+    """s: (n, 2) oscillator states -> (n, 2) derivatives: Eq. 2.1 per oscillator plus the coupling
+    c * sum_{j != i} (R(theta_i - theta_j) s_j - s_i) of the design of ``env_id`` and ``cfg.gait``."""
+    rot = cpg_design(env_id, cfg.gait).rotations
     f = vector_field(s, omega, r0=cfg.r0, form=cfg.form)
-    pulled = k @ s  # sum_{j != i} K_ij s_j (the diagonal of K is 0)
-    return f + cfg.coupling * (pulled - (len(k) - 1.0) * s)
+    pulled = np.einsum("ijab,jb->ia", rot, s)  # sum_{j != i} R(theta_i - theta_j) s_j
+    return f + cfg.coupling * (pulled - (len(rot) - 1.0) * s)
 
 
 def trot_phases(s: np.ndarray) -> np.ndarray:
@@ -277,19 +368,28 @@ def trot_phases(s: np.ndarray) -> np.ndarray:
 
 
 class CPGController:
-    """A robot's CPG (:data:`DESIGNS`) as a :class:`cpgbench.controllers.Controller` (position control)."""
+    """A robot's CPG (:data:`GAITS`) as a :class:`cpgbench.controllers.Controller` (position control).
+
+    ``gait`` (or ``config.gait``; None or "": the env's default design) picks the coupling; a ``gait`` given
+    here is stored in ``config`` so that :meth:`describe` (a cpg.json) records it."""
 
     control = "position"
 
     def __init__(self, params: dict[str, float], config: CPGConfig | None = None, name: str = "cpg",
-                 provenance: dict | None = None, env_id: str = ENV_ID):
-        design = cpg_design(env_id)
+                 provenance: dict | None = None, env_id: str = ENV_ID, gait: str | None = None):
+        config = config or CPGConfig()
+        if gait and gait != config.gait:
+            if config.gait:
+                raise CpgbenchError(f"gait {gait!r} given, but the CPG config's gait is {config.gait!r}")
+            config = replace(config, gait=gait)
+        design = cpg_design(env_id, config.gait)
         missing = set(design.param_names) - set(params)
         if missing:
             raise CpgbenchError(f"{env_id} {design.gait} CPG parameters missing: {', '.join(sorted(missing))}")
         self.env_id = env_id
+        self.gait = design.gait
         self.params = {k: float(params[k]) for k in design.param_names}
-        self.config = config or CPGConfig()
+        self.config = config
         self.name = name
         self.provenance = provenance or {}
         self._mapped = design.mapping(self.params, self.config.r0)
@@ -299,7 +399,7 @@ class CPGController:
 
     @property
     def design(self) -> CPGDesign:
-        return DESIGNS[self.env_id]
+        return GAITS[self.env_id, self.gait]
 
     def initial_state(self) -> np.ndarray:
         return np.array(self.design.initial_unit_state) * self.config.r0  # the gait, on the limit cycle
@@ -314,7 +414,7 @@ class CPGController:
 
     def step_oscillators(self) -> None:
         """``substeps`` Euler steps of :func:`cpg_derivative` over one control step (the design's exact fast
-        step, :func:`_trot_step` or :func:`_bound_step`)."""
+        step, :func:`_trot_step`, :func:`_bound_step` or :func:`_gait_step`)."""
         self.state = self.design.step(self.state, self.omega, self.config)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -330,25 +430,57 @@ class CPGController:
 
 def load_cpg(path: str, env_id: str | None = None) -> CPGController:
     """Load a ``cpg.json`` written by :func:`baselines.optimize.optimize` (its ``env`` picks the design; a file
-    without one is the Ant's); one-line errors for bad files and for a file of another env than ``env_id``."""
+    without one is the Ant's); one-line errors for bad files and for a file of another env than ``env_id``.
+
+    Checked field by field (:mod:`cpgbench.schema`), each error naming the file and the field: ``params`` holds
+    the design's parameters and no other, each a finite number inside its ``param_bounds`` (within 1e-9, so
+    that a value clipped to a bound passes); ``config`` holds :class:`CPGConfig`'s fields only (any it lacks
+    take their defaults), ``form`` one of :data:`FORMS`, ``r0`` and ``position_gain`` > 0, ``coupling`` and
+    ``velocity_gain`` >= 0, ``substeps`` a whole number >= 1; ``env`` and ``name`` strings; ``optimize.omegas``
+    a list of numbers."""
+    from cpgbench.schema import field, require_keys, require_list, require_number, require_object, require_string
+
     data = read_json(path, "CPG file not found: {path}", "{path} is not a CPG JSON file ({exc})")
     if not isinstance(data, dict) or "params" not in data or "config" not in data:
         raise CpgbenchError(f"{path} is not a cpg.json (needs 'params' and 'config')")
-    file_env = data.get("env", ENV_ID)
+    file_env = require_string(data.get("env", ENV_ID), field(f"{path}:", "env"))
     if env_id is not None and env_id != file_env:
         raise CpgbenchError(f"{path} is a CPG for {file_env}, not for {env_id}")
     if file_env not in DESIGNS:
         raise CpgbenchError(f"{path} is a CPG for {file_env}, which has no CPG design "
                             f"(CPGs: {', '.join(DESIGNS)})")
-    if not isinstance(data["params"], dict) or not isinstance(data["config"], dict):
-        raise CpgbenchError(f"{path} is not a cpg.json ('params' and 'config' must be objects)")
+    at_params, at_config, at_optimize = (field(f"{path}:", k) for k in ("params", "config", "optimize"))
+    params = require_object(data["params"], at_params)
+    config = require_object(data["config"], at_config)
     cfg_keys = set(CPGConfig.__dataclass_fields__)
-    cfg = CPGConfig(**{k: v for k, v in data["config"].items() if k in cfg_keys})
-    prov = {k: data[k] for k in ("provenance", "best_fitness", "per_omega_progress") if k in data}
+    require_keys(config, at_config, optional=cfg_keys | {"gait"})  # gait: CPGConfig checks it
+    if "form" in config:
+        require_string(config["form"], field(at_config, "form"), FORMS)
+    for key, bounds in (("r0", dict(lo=0.0, lo_open=True)), ("coupling", dict(lo=0.0)),
+                        ("substeps", dict(lo=1, integer=True)), ("position_gain", dict(lo=0.0, lo_open=True)),
+                        ("velocity_gain", dict(lo=0.0))):
+        if key in config:
+            require_number(config[key], field(at_config, key), **bounds)
+    name = require_string(data.get("name", "cpg"), field(f"{path}:", "name"))
+    optimize = require_object(data.get("optimize", {}), at_optimize)
+    omegas = require_list(optimize.get("omegas", ()), field(at_optimize, "omegas"))
+    for i, w in enumerate(omegas):
+        require_number(w, field(field(at_optimize, "omegas"), i))
     try:
-        ctrl = CPGController(data["params"], cfg, name=data.get("name", "cpg"), provenance={"file": path, **prov},
-                             env_id=file_env)
+        cfg = CPGConfig(**{k: v for k, v in config.items() if k in cfg_keys})
+        design = cpg_design(file_env, getattr(cfg, "gait", None))
     except CpgbenchError as exc:
         raise CpgbenchError(f"{path}: {exc}") from None
-    ctrl.trained_omegas = tuple(data.get("optimize", {}).get("omegas", ()))
+    missing = sorted(set(design.param_names) - set(params))
+    if missing:
+        raise CpgbenchError(f"{path}: {file_env} {design.gait} CPG parameters missing: {', '.join(missing)}")
+    require_keys(params, at_params, optional=design.param_names)  # no parameter of another design
+    for key, (lo, hi) in design.param_bounds.items():
+        require_number(params[key], field(at_params, key), lo, hi, tol=1e-9)
+    prov = {k: data[k] for k in ("provenance", "best_fitness", "per_omega_progress") if k in data}
+    try:
+        ctrl = CPGController(params, cfg, name=name, provenance={"file": path, **prov}, env_id=file_env)
+    except CpgbenchError as exc:
+        raise CpgbenchError(f"{path}: {exc}") from None
+    ctrl.trained_omegas = tuple(omegas)
     return ctrl

@@ -75,14 +75,19 @@ def _jsonable(o: Any):
 
 def read_json(path: str, not_found: str, malformed: str) -> Any:
     """``path``'s JSON, or a one-line error: ``not_found`` (with ``{path}``) when it is missing, ``malformed``
-    (with ``{path}`` and ``{exc}``) when it is not JSON."""
+    (with ``{path}`` and ``{exc}``) when it is not JSON, is a folder or cannot be read.  JSON's bare ``NaN`` and
+    ``Infinity`` are read as numbers: :mod:`cpgbench.schema` rejects them where a finite number belongs."""
     try:
         with open(path) as f:
             return json.load(f)
     except FileNotFoundError:
         raise CpgbenchError(not_found.format(path=path)) from None
+    except IsADirectoryError:
+        raise CpgbenchError(malformed.format(path=path, exc="it is a folder")) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise CpgbenchError(malformed.format(path=path, exc=exc)) from None
+    except OSError as exc:  # permissions, a file that cannot be read
+        raise CpgbenchError(malformed.format(path=path, exc=f"cannot be read: {exc.strerror or exc}")) from None
 
 
 def atomic_write_json(path: str, data: Any) -> None:

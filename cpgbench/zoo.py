@@ -62,8 +62,11 @@ def _family(entry: str) -> tuple[str, dict] | None:
 
 
 def cpg_gait(cpg_json: dict) -> str:
-    """The gait a stored cpg.json's CPG design makes (``baselines.cpg.DESIGNS``): the Ant's trot, the
-    HalfCheetah's bound."""
+    """The gait a stored cpg.json's CPG design makes (``baselines.cpg.GAITS``): its config's ``gait``, or the env's
+    default, the Ant's trot, the HalfCheetah's bound."""
+    cfg = cpg_json.get("config")
+    if isinstance(cfg, dict) and isinstance(cfg.get("gait"), str) and cfg["gait"]:
+        return cfg["gait"]
     return "bound" if cpg_json.get("env", "AntBulletEnv-v0") == "HalfCheetahBulletEnv-v0" else "trot"
 
 

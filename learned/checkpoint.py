@@ -47,16 +47,28 @@ def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | 
                     variant: str | None = None) -> dict:
     """Load safely (``weights_only=True``), its config migrated to the current version
     (:meth:`TrainConfig.from_stored`, as ``ck["config_obj"]``); one-line errors for a missing file, a
-    non-checkpoint, a removed option, or a mismatched env/variant/config (``expect``: a resume's config, which
-    may differ in ``timesteps`` and ``workers`` only)."""
+    non-checkpoint (no ``config``, ``model`` or ``normalizer`` mapping), a config without ``env_id`` or
+    ``variant`` (what the weights are for is never a default), a field of the wrong type, a removed option, or a
+    mismatched env/variant/config (``expect``: a resume's config, which may differ in ``timesteps`` and
+    ``workers`` only)."""
     if not os.path.exists(path):
         raise CpgbenchError(f"checkpoint not found: {path}")
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for a bad file
         raise DamagedCheckpoint(f"{path} is not a loadable checkpoint ({type(exc).__name__})") from None
-    if not isinstance(ck, dict) or "config" not in ck or "model" not in ck or "normalizer" not in ck:
+    if not isinstance(ck, dict):
         raise CpgbenchError(f"{path} is not a cpgbench checkpoint (no config/model)")
+    lacks = [k for k in ("config", "model", "normalizer") if k not in ck]
+    if lacks:
+        raise CpgbenchError(f"{path} is not a cpgbench checkpoint (no {' and no '.join(lacks)})")
+    for key in ("config", "model", "normalizer"):
+        if not isinstance(ck[key], dict):
+            raise CpgbenchError(f"{path}: its {key} must be a mapping, got {type(ck[key]).__name__}")
+    for key in ("env_id", "variant"):  # what the weights are for: never a default
+        if key not in ck["config"]:
+            raise CpgbenchError(f"{path}: its config has no {key}; a checkpoint must name its robot and variant "
+                                "(no default is assumed)")
     try:
         cfg = TrainConfig.from_stored(ck["config"])
     except CpgbenchError as exc:

@@ -187,11 +187,25 @@ class TrainConfig:
     @staticmethod
     def from_dict(d: dict) -> TrainConfig:
         """A config from :meth:`to_dict`'s dict (the current version; fields it lacks take their defaults);
-        one-line errors for unknown keys or another version."""
+        one-line errors for unknown keys, another version, or a field of another type than its default's (a
+        string for a number, a float for a whole number, a bool, NaN; :mod:`cpgbench.schema`), naming it."""
+        from cpgbench.schema import default_of, field, require_like, require_list, require_number, require_object
+
+        require_object(d, "the config")
         names = {f.name for f in fields(TrainConfig)}
         unknown = sorted(set(d) - names)
         if unknown:
             raise CpgbenchError(f"unknown config keys: {', '.join(unknown)}")
+        for f in fields(TrainConfig):  # omega_range and clock_decode default to None: checked below
+            if f.name in d and f.name not in ("omega_range", "clock_decode"):
+                require_like(d[f.name], default_of(f), f.name)
+        if d.get("omega_range") is not None:
+            for i, w in enumerate(require_list(d["omega_range"], "omega_range", length=2)):
+                require_number(w, field("omega_range", i))
+        if isinstance(d.get("clock_decode"), dict):
+            for f in fields(ClockDecodeConfig):
+                if f.name in d["clock_decode"]:
+                    require_like(d["clock_decode"][f.name], default_of(f), field("clock_decode", f.name))
         d = dict(d)
         if "omegas" in d:
             d["omegas"] = tuple(d["omegas"])

@@ -22,10 +22,20 @@ class LearnedController:
         ck = load_checkpoint(path, env_id=env_id, variant=variant)
         self.cfg = ck["config_obj"]
         self.agent = build_agent(self.cfg)
-        self.agent.load_state_dict(ck["model"])
+        try:
+            self.agent.load_state_dict(ck["model"])
+        except (RuntimeError, TypeError, ValueError) as exc:  # missing, extra or misshapen weights
+            raise CpgbenchError(f"{path}: its weights do not fit its config ({type(exc).__name__})") from None
         self.agent.eval()
-        self.norm = Normalizer(robot_spec(self.cfg.env_id).obs_dim, 1, self.cfg.gamma)
-        self.norm.load(ck["normalizer"])
+        obs_dim = robot_spec(self.cfg.env_id).obs_dim
+        self.norm = Normalizer(obs_dim, 1, self.cfg.gamma)
+        try:
+            self.norm.load(ck["normalizer"])
+            fits = self.norm.obs_rms.mean.shape == self.norm.obs_rms.var.shape == (obs_dim,)
+        except (KeyError, TypeError, ValueError):
+            fits = False
+        if not fits:
+            raise CpgbenchError(f"{path}: its normalizer is damaged or not of {self.cfg.env_id}'s observation")
         self.env_id = self.cfg.env_id
         self.path = path
         self.provenance = ck.get("provenance", {})

@@ -34,11 +34,7 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> None:
-    from cpgbench import plots
-    from cpgbench.evaluator import evaluate, write_csv
-    from cpgbench.executor import make_executor
-    from cpgbench.io import atomic_write_json
-    from cpgbench.stats import tracking
+    from cpgbench.io import check_writable_folder, run_lock
 
     a = make_parser().parse_args(argv)
     check_video_flags(a)
@@ -52,7 +48,19 @@ def main(argv: list[str] | None = None) -> None:
     if outside:
         print(f"warning: omega {', '.join(f'{w:g}' for w in outside)} lies outside what {ctrl.name} was trained / "
               "optimized on; those rows are marked extrapolated", file=sys.stderr, flush=True)
-    os.makedirs(a.out, exist_ok=True)
+    check_writable_folder(a.out)
+    with run_lock(a.out):  # one evaluation per folder: a second one into it is refused while this one runs
+        _evaluate(a, ctrl, trained, in_range)
+
+
+def _evaluate(a: argparse.Namespace, ctrl, trained: set, in_range) -> None:
+    """The episodes and every file they give, into ``a.out`` (held by this process)."""
+    from cpgbench import plots
+    from cpgbench.evaluator import evaluate, write_csv
+    from cpgbench.executor import make_executor
+    from cpgbench.io import atomic_write_json
+    from cpgbench.stats import tracking
+
     n = len(a.omegas) * a.seeds
     bar, cb = progress_bar(n, f"evaluate {ctrl.name}")
     with make_executor(a.executor, a.workers) as ex:

@@ -27,6 +27,34 @@ def make_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _stored_sweep(path: str, out: str) -> list[dict]:
+    """``--replot``'s records: ``path``'s rows, or a one-line error when it is missing, unreadable, empty or
+    lacks a column the plot needs (or holds a non-number in one)."""
+    import csv
+
+    from cpgbench.errors import CpgbenchError
+    from cpgbench.evaluator import read_csv
+    from cpgbench.schema import is_number
+
+    if not os.path.isfile(path):
+        raise CpgbenchError(f"--replot: no {path} to redraw (run the study into {out} first, without --replot)")
+    try:
+        recs = read_csv(path)
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise CpgbenchError(f"--replot: {path} cannot be read ({type(exc).__name__})") from None
+    need = ("controller", "omega", "gain_scale", "relative_progress", "mean_abs_torque")
+    if not recs:
+        raise CpgbenchError(f"--replot: {path} holds no rows")
+    lacks = [c for c in need if c not in recs[0]]
+    if lacks:
+        raise CpgbenchError(f"--replot: {path} is not a sensitivity CSV (no column {', '.join(lacks)})")
+    for i, r in enumerate(recs):
+        bad = [c for c in need[1:] if not is_number(r[c])]
+        if bad:
+            raise CpgbenchError(f"--replot: {path} row {i + 1}: {bad[0]} must be a number, got {r[bad[0]]!r}")
+    return recs
+
+
 def main(argv: list[str] | None = None) -> None:
     from cpgbench import plots
     from cpgbench.evaluator import write_csv
@@ -36,9 +64,7 @@ def main(argv: list[str] | None = None) -> None:
 
     a = make_parser().parse_args(argv)
     if a.replot:
-        from cpgbench.evaluator import read_csv
-
-        recs = read_csv(os.path.join(a.out, "sensitivity.csv"))
+        recs = _stored_sweep(os.path.join(a.out, "sensitivity.csv"), a.out)
         groups: dict = {}
         for r in recs:
             groups.setdefault(r["controller"], []).append(r)

@@ -1,10 +1,13 @@
 #!/usr/bin/env python
-"""Optimize a robot's CPG with CMA-ES (thesis Sec. 4.4): the trot CPG on Ant (the default), the bound CPG on
-HalfCheetah (--env HalfCheetahBulletEnv-v0).
+"""Optimize a robot's CPG with CMA-ES (thesis Sec. 4.4): the trot CPG on Ant (the default; --gait pace, bound
+or walk for the other couplings), the bound CPG on HalfCheetah (--env HalfCheetahBulletEnv-v0).  The fitness
+is the mean progress return (the thesis's, no torque penalty) or, with --objective reward, the mean of the
+env's full reward (progress, alive bonus, electricity (torque) and joint-limit costs).
 
 Plain `python scripts/optimize_cpg.py` runs the default config (about 10 minutes on 2 cores) into
-runs/cpg-ant-thesis-s1; with --env HalfCheetahBulletEnv-v0 into runs/cpg-halfcheetah-thesis-s1.  A folder
-that holds a run is never overwritten: continue it with --resume and the same options (a larger --generations
+runs/cpg-ant-thesis-s1; with --env HalfCheetahBulletEnv-v0 into runs/cpg-halfcheetah-thesis-s1; a gait or an
+objective other than the default is in the name (runs/cpg-ant-walk-angular-reward-s1).  A folder that holds a
+run is never overwritten: continue it with --resume and the same options (a larger --generations
 extends it), or choose another --out.  Every finished generation is kept, so an interrupted run loses at most
 the generation in progress."""
 
@@ -32,8 +35,8 @@ class _Formatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescription
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from baselines.cpg import DESIGNS, CPGConfig
-    from baselines.optimize import OptimizeConfig
+    from baselines.cpg import DESIGNS, GAITS, CPGConfig, gaits
+    from baselines.optimize import OBJECTIVE_WORDS, OptimizeConfig
     from cpgbench.executor import EXECUTORS
 
     d, dc = OptimizeConfig(), CPGConfig()
@@ -46,6 +49,13 @@ def make_parser() -> argparse.ArgumentParser:
                     help="env reset seeds each omega runs from (integers >= 0)")
     ap.add_argument("--oscillator", choices=["thesis", "angular"], default=dc.form,
                     help="Eq. 2.1's form: thesis = as printed (cycle at omega / r0), angular = cycle at omega")
+    ap.add_argument("--gait", choices=list(dict.fromkeys(g for _, g in GAITS)), default=None,
+                    help="the oscillators' coupling (None: the env's default, its first gait): " + "; ".join(
+                        f"{e}: {', '.join(gaits(e))}" for e in DESIGNS))
+    ap.add_argument("--objective", choices=list(OBJECTIVE_WORDS), default=d.objective,
+                    help="the fitness: progress = the mean progress return (the thesis's, no torque penalty); "
+                         "reward = the mean of the env's full reward (progress, alive bonus, electricity (torque) "
+                         "and joint-limit costs)")
     ap.add_argument("--position-gain", type=float, default=dc.position_gain, help="PyBullet position gain (> 0)")
     ap.add_argument("--velocity-gain", type=float, default=dc.velocity_gain, help="PyBullet velocity gain (> 0)")
     ap.add_argument("--steps", type=int, default=d.steps, help="control steps per episode")
@@ -61,7 +71,8 @@ def make_parser() -> argparse.ArgumentParser:
     ap.add_argument("--ray-address", default=None, help="a running Ray cluster to join (with --executor ray)")
     ap.add_argument("--seed", type=int, default=d.seed, help="CMA-ES seed (>= 1)")
     ap.add_argument("--out", default=DEFAULT_OUT,
-                    help="the run's folder; {env}, {form} and {seed} are filled in")
+                    help="the run's folder; {env}, {form}, {seed}, {gait} and {objective} are filled in (the "
+                         "default's name adds a gait and an objective other than the defaults)")
     ap.add_argument("--resume", action="store_true",
                     help="continue the run in --out: replay its stored generations exactly, then go on")
     return ap
@@ -69,7 +80,7 @@ def make_parser() -> argparse.ArgumentParser:
 
 def build(a: argparse.Namespace):
     """The configs and the run folder from the arguments; every check runs here, before anything is written."""
-    from baselines.cpg import CPGConfig
+    from baselines.cpg import CPGConfig, cpg_design
     from baselines.optimize import OptimizeConfig, check_out
     from cpgbench.errors import CpgbenchError
 
@@ -79,20 +90,29 @@ def build(a: argparse.Namespace):
             raise CpgbenchError(f"{name} must be > 0 and finite, got {v}")
     if a.ray_address and a.executor != "ray":
         raise CpgbenchError("--ray-address needs --executor ray")
-    cpg = CPGConfig(form=a.oscillator, position_gain=a.position_gain, velocity_gain=a.velocity_gain)
+    design = cpg_design(a.env, a.gait)  # one line naming the env's gaits for one it lacks
+    gait = "" if design is cpg_design(a.env) else design.gait  # recorded as "" (the env's default) or the gait
+    cpg = CPGConfig(form=a.oscillator, position_gain=a.position_gain, velocity_gain=a.velocity_gain, gait=gait)
     cfg = OptimizeConfig(env_id=a.env, omegas=tuple(a.omegas), reset_seeds=tuple(a.reset_seeds), steps=a.steps,
-                         popsize=a.popsize, generations=a.generations, sigma0=a.sigma0, seed=a.seed, cpg=cpg)
+                         popsize=a.popsize, generations=a.generations, sigma0=a.sigma0, seed=a.seed,
+                         objective=a.objective, cpg=cpg)
     env = a.env.split("BulletEnv")[0].lower()
+    fill = {"env": env, "form": a.oscillator, "seed": a.seed, "gait": design.gait, "objective": a.objective}
+    if a.out == DEFAULT_OUT:  # runs/cpg-ant-walk-angular-reward-s1: a gait, an objective other than the default
+        fill["env"] += f"-{gait}" if gait else ""
+        fill["form"] += "" if a.objective == "progress" else f"-{a.objective}"
     try:
-        out = a.out.format(env=env, form=a.oscillator, seed=a.seed)
+        out = a.out.format(**fill)
     except (KeyError, IndexError, ValueError) as exc:
-        raise CpgbenchError(f"--out {a.out!r}: only {{env}}, {{form}} and {{seed}} can be filled in ({exc})") from None
+        raise CpgbenchError(f"--out {a.out!r}: only {{env}}, {{form}}, {{seed}}, {{gait}} and {{objective}} can be "
+                            f"filled in ({exc})") from None
     check_out(cfg, out, a.resume)
     return cfg, out
 
 
 def header(cfg, out: str, a: argparse.Namespace) -> str:
     from baselines.cpg import cpg_design
+    from baselines.optimize import OBJECTIVE_WORDS
 
     n = len(cfg.omegas) * len(cfg.reset_seeds)
     if a.executor == "serial" or (a.executor == "local" and a.workers == 0):
@@ -103,9 +123,10 @@ def header(cfg, out: str, a: argparse.Namespace) -> str:
     sizes = [(cfg.generations, "generation"), (cfg.popsize, "candidate"), (len(cfg.omegas), "omega"),
              (len(cfg.reset_seeds), "reset seed"), (cfg.generations * cfg.popsize * n, "episode")]
     g, c, w, s, e = (f"{k} {word}{'s' if k != 1 else ''}" for k, word in sizes)
-    return (f"CMA-ES on the {cpg_design(cfg.env_id).gait} CPG, Eq. 2.1 in its {FORM_WORDS[cfg.cpg.form]}\n"
+    return (f"CMA-ES on the {cpg_design(cfg.env_id, cfg.cpg.gait).gait} CPG, Eq. 2.1 in its "
+            f"{FORM_WORDS[cfg.cpg.form]}\n"
             f"{g} x {c} x {w} x {s} = {e} of {cfg.steps} steps on {cfg.env_id}, {how}; "
-            f"{'resuming' if a.resume else 'writing'} {out}")
+            f"fitness: the {OBJECTIVE_WORDS[cfg.objective]}; {'resuming' if a.resume else 'writing'} {out}")
 
 
 def footer(res: dict, out: str) -> str:
@@ -114,7 +135,10 @@ def footer(res: dict, out: str) -> str:
     q = lambda *p: shlex.quote(os.path.join(out, *p))  # noqa: E731
     cpg = q("cpg.json")
     lines = [f"best fitness {res['best_fitness']:.1f} (generation {res['best_generation']}); per-omega progress "
-             + ", ".join(f"{w}: {p:.0f}" for w, p in res["per_omega_progress"].items()), "wrote:"]
+             + ", ".join(f"{w}: {p:.0f}" for w, p in res["per_omega_progress"].items())]
+    if "per_omega_reward" in res:
+        lines.append("per-omega reward " + ", ".join(f"{w}: {p:.0f}" for w, p in res["per_omega_reward"].items()))
+    lines.append("wrote:")
     lines += [f"  {os.path.join(out, f)}" for f in RUN_FILES if os.path.exists(os.path.join(out, f))]
     lines += ["next:",
               f"  python scripts/evaluate.py --controller cpg --cpg {cpg} --seeds 3 --out {q('eval')}",

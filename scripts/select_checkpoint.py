@@ -79,18 +79,9 @@ def make_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> None:
     from cpgbench.errors import CpgbenchError
-    from cpgbench.executor import make_executor
-    from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
+    from cpgbench.io import check_writable_folder, run_lock
     from learned.analysis import Criteria
-    from learned.checks import markdown
-    from learned.selection import (
-        RULE,
-        choose,
-        kept_candidates,
-        merge_stages,
-        selection_plot,
-        summary_row,
-    )
+    from learned.selection import kept_candidates
 
     a = make_parser().parse_args(argv)
     n_sel = a.seeds * a.stages  # selection reset seeds 0 .. n_sel - 1
@@ -110,6 +101,19 @@ def main(argv: list[str] | None = None) -> None:
     labels = [f"{name}-{c.timesteps / 1e6:.3f}M" for c, _ in ctrls]
     if len(set(labels)) != len(labels):
         raise CpgbenchError("two candidates have the same number of training steps")
+    check_writable_folder(a.out)
+    with run_lock(a.out):  # one selection per folder: a second one into it is refused while this one runs
+        _select(a, ctrls, labels, name, crit, n_sel, h_first, h_seeds)
+
+
+def _select(a: argparse.Namespace, ctrls: list, labels: list[str], name: str, crit, n_sel: int, h_first: int,
+            h_seeds: int) -> None:
+    """The checks, the choice and every file they give, into ``a.out`` (held by this process)."""
+    from cpgbench.executor import make_executor
+    from cpgbench.io import argv_line, atomic_write_json, atomic_write_text
+    from learned.checks import markdown
+    from learned.selection import RULE, choose, merge_stages, selection_plot, summary_row
+
     os.makedirs(os.path.join(a.out, "candidates"), exist_ok=True)
     with make_executor(a.executor, a.workers) as ex:
         stages = [[_checked(c, p, lab, a, crit, 0, a.seeds, ex, a.out) for (c, p), lab in zip(ctrls, labels)]]

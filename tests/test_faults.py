@@ -1,6 +1,7 @@
 """Faults end cleanly: two writers never tear a file, a second run on a folder is refused while the first
-lives, a killed command leaves no worker behind, damaged state files and a full disk are one-line errors, and
-nothing that existed before is changed."""
+lives, a killed command leaves no worker behind, damaged state files and a full disk are one-line errors, a
+stored file's bad field is a one-line error naming the file and the field, a damaged CMA-ES state falls back on
+the one before it, and nothing that existed before is changed."""
 
 import errno
 import json
@@ -201,3 +202,276 @@ def test_bad_arguments_are_one_line_before_any_write(args, message, tmp_path):
     lines = p.stderr.strip().splitlines()
     assert p.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], p.stderr
     assert not (tmp_path / "x").exists()
+
+
+# ---------------------------------------------------------------------------------- stored files, field by field
+ZOO = os.path.join(os.path.dirname(__file__), "..", "zoo")
+
+
+def one_error_line(p) -> str:
+    lines = [x for x in p.stderr.splitlines() if x.strip() and not x.startswith("pybullet build time")]
+    assert p.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: "), p.stderr[-2000:]
+    return lines[0]
+
+
+def _cpg_json(tmp_path, change) -> str:
+    data = json.loads(open(os.path.join(ZOO, "cpg-thesis", "cpg.json")).read())
+    change(data)
+    path = tmp_path / "cpg.json"
+    path.write_text(json.dumps(data))
+    return str(path)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d["params"].update(hip_amp_front="abc"), "params.hip_amp_front must be a finite number, got 'abc'"),
+    (lambda d: d["params"].update(hip_amp_front=True), "params.hip_amp_front must be a finite number, got True"),
+    (lambda d: d["params"].update(hip_amp_front=float("nan")), "params.hip_amp_front must be a finite number, got nan"),
+    (lambda d: d["params"].update(ankle_phase=4.0), "params.ankle_phase must be in [-3.14159, 3.14159], got 4.0"),
+    (lambda d: d["params"].update(speed=1.0), "params has unknown key speed (known: ankle_amp_front, "),
+    (lambda d: d["config"].update(substeps=10.5), "config.substeps must be a whole number, got 10.5"),
+    (lambda d: d["config"].update(substeps=0), "config.substeps must be >= 1, got 0"),
+    (lambda d: d["config"].update(r0=0), "config.r0 must be > 0, got 0"),
+    (lambda d: d["config"].update(r0=float("inf")), "config.r0 must be a finite number, got inf"),
+    (lambda d: d["config"].update(coupling=-1.0), "config.coupling must be >= 0, got -1.0"),
+    (lambda d: d["config"].update(position_gain=0.0), "config.position_gain must be > 0, got 0.0"),
+    (lambda d: d["config"].update(velocity_gain="0.5"), "config.velocity_gain must be a finite number, got '0.5'"),
+    (lambda d: d["config"].update(form=1), "config.form must be a string, got 1"),
+    (lambda d: d["config"].update(form="polar"), "config.form must be one of thesis, angular, got 'polar'"),
+    (lambda d: d["config"].update(substep=10), "config has unknown key substep (known: "),
+    (lambda d: d.update(config=[1, 2]), "config must be an object, got a list (2 items)"),
+    (lambda d: d.update(params=[]), "params must be an object, got a list (0 items)"),
+    (lambda d: d.update(env=["AntBulletEnv-v0"]), "env must be a string, got a list (1 item)"),
+    (lambda d: d["optimize"].update(omegas=10), "optimize.omegas must be a list, got 10"),
+])
+def test_a_bad_field_of_a_cpg_json_is_named_with_its_file(tmp_path, change, message):
+    from baselines.cpg import load_cpg
+
+    path = _cpg_json(tmp_path, change)
+    with pytest.raises(CpgbenchError) as e:
+        load_cpg(path)
+    assert str(e.value).startswith(f"{path}: {message}") and "\n" not in str(e.value)
+
+
+def test_every_shipped_cpg_loads_and_a_clipped_or_gait_naming_file_too(tmp_path):
+    import glob
+
+    from baselines.cpg import load_cpg
+
+    shipped = glob.glob(os.path.join(ZOO, "*", "cpg.json"))
+    assert len(shipped) >= 3 and all(load_cpg(p).params for p in shipped)
+    assert load_cpg(_cpg_json(tmp_path, lambda d: d["params"].update(hip_amp_front=0.7 + 1e-12))).params[
+        "hip_amp_front"] == 0.7 + 1e-12  # a value clipped to a bound, within 1e-9
+    assert load_cpg(_cpg_json(tmp_path, lambda d: d["config"].update(gait="trot"))).config.gait == "trot"
+
+
+def test_evaluate_with_a_bad_cpg_file_or_a_folder_is_one_line_and_writes_nothing(tmp_path):
+    bad = _cpg_json(tmp_path, lambda d: d["config"].update(substeps=10.5))
+    line = one_error_line(run_script("evaluate", "--controller", "cpg", "--cpg", bad, "--out", tmp_path / "x"))
+    assert line == f"error: {bad}: config.substeps must be a whole number, got 10.5"
+    line = one_error_line(run_script("evaluate", "--controller", "cpg", "--cpg", tmp_path, "--out", tmp_path / "x"))
+    assert line == f"error: {tmp_path} is not a CPG JSON file (it is a folder)"
+    assert not (tmp_path / "x").exists()
+
+
+# ------------------------------------------------------------------------- a CMA-ES run's config.json on --resume
+TINY_ES = ["--omegas", 10, "--reset-seeds", 0, "--steps", 20, "--popsize", 2, "--workers", 0]
+
+
+def _es_run(folder, text: str) -> dict:
+    """A run folder as a first generation leaves it, with config.json's text ``text``."""
+    folder.mkdir()
+    (folder / "config.json").write_text(text)
+    (folder / "history.csv").write_text("generation,evaluations,best_fitness,gen_best,gen_mean,sigma,wall_s\n")
+    return snapshot(folder)
+
+
+def _stored_es_config() -> dict:
+    from dataclasses import asdict
+
+    from baselines.optimize import OptimizeConfig
+
+    cfg = OptimizeConfig(omegas=(10.0,), reset_seeds=(0,), steps=20, popsize=2, generations=1)
+    return {"optimize": json.loads(json.dumps(asdict(cfg))), "workers": 0, "executor": "serial"}
+
+
+def _with(change):
+    d = _stored_es_config()
+    change(d)
+    return json.dumps(d)
+
+
+@pytest.mark.parametrize("text, message", [
+    (_with(lambda d: d["optimize"].pop("steps")), "{cfg}: optimize.steps is missing"),
+    (_with(lambda d: d["optimize"].pop("cpg")), "{cfg}: optimize.cpg is missing"),
+    (_with(lambda d: d["optimize"]["cpg"].pop("substeps")), "{cfg}: optimize.cpg.substeps is missing"),
+    (_with(lambda d: d["optimize"].update(steps="20")), "{cfg}: optimize.steps must be a whole number, got '20'"),
+    (_with(lambda d: d["optimize"].update(steps=20.5)), "{cfg}: optimize.steps must be a whole number, got 20.5"),
+    (_with(lambda d: d["optimize"].update(popsize=True)), "{cfg}: optimize.popsize must be a whole number, got True"),
+    (_with(lambda d: d["optimize"].update(omegas=[10.0, "x"])), "{cfg}: optimize.omegas[1] must be a finite number"),
+    (_with(lambda d: d["optimize"].update(reset_seeds=0)), "{cfg}: optimize.reset_seeds must be a list, got 0"),
+    (_with(lambda d: d["optimize"].update(cpg=[])), "{cfg}: optimize.cpg must be an object, got a list (0 items)"),
+    (_with(lambda d: d["optimize"]["cpg"].update(r0="2.4")), "{cfg}: optimize.cpg.r0 must be a finite number"),
+    (_with(lambda d: d["optimize"].update(bogus=1)), "{cfg}: optimize has unknown key bogus"),
+    (_with(lambda d: d.update(optimize=[1])), "{cfg}: optimize must be an object, got a list (1 item)"),
+    (_with(lambda d: d.pop("optimize")), "{cfg}: optimize is missing"),
+    (_with(lambda d: None).replace('"sigma0": 0.2', '"sigma0": NaN'), "{cfg}: optimize.sigma0 must be a finite "
+                                                                     "number, got nan"),
+    ("NaN", "{cfg} must be an object, got nan"),
+    ("[]", "{cfg} must be an object, got a list (0 items)"),
+    (_with(lambda d: None)[:60], "{cfg} is not a CMA-ES run's config (Expecting"),
+    (_with(lambda d: d["optimize"].update(popsize=1)), "{cfg}: popsize must be >= 2 for CMA-ES"),
+])
+def test_a_damaged_cmaes_config_is_one_line_naming_the_file_and_the_field_and_changes_nothing(tmp_path, text,
+                                                                                              message):
+    out = tmp_path / "run"
+    before = _es_run(out, text)
+    line = one_error_line(run_script("optimize_cpg", *TINY_ES, "--generations", 2, "--out", out, "--resume"))
+    assert line.startswith("error: --resume: " + message.format(cfg=out / "config.json")), line
+    assert snapshot(out) == before
+
+
+def test_a_config_written_before_the_objective_and_the_gait_existed_passes_the_resume_checks(tmp_path):
+    old = _stored_es_config()
+    del old["optimize"]["objective"], old["optimize"]["cpg"]["gait"]
+    out = tmp_path / "run"
+    before = _es_run(out, json.dumps(old))
+    line = one_error_line(run_script("optimize_cpg", *TINY_ES, "--generations", 2, "--out", out, "--resume"))
+    assert line == f"error: --resume: {out} has history.csv but no es_state.npz; the state is lost"  # the next check
+    assert snapshot(out) == before
+
+
+# ------------------------------------------------------------- CMA-ES: the state before a damaged one is kept
+def _es_arrays(folder) -> dict:
+    with np.load(folder / "es_state.npz") as z:
+        return {k: z[k] for k in ("X", "F", "P")}
+
+
+@pytest.mark.sim
+def test_a_resume_over_a_damaged_cmaes_state_falls_back_on_the_one_before_and_ends_as_an_uninterrupted_run(
+        tmp_path):
+    from dataclasses import replace
+
+    from baselines.optimize import PREV_STATE, OptimizeConfig, optimize
+
+    cfg = OptimizeConfig(omegas=(10.0,), reset_seeds=(0,), steps=20, popsize=2, generations=3)
+    a = optimize(cfg, str(tmp_path / "a"), workers=0, executor_kind="serial", progress=False)
+    out = tmp_path / "b"
+    optimize(replace(cfg, generations=2), str(out), workers=0, executor_kind="serial", progress=False)
+    with np.load(out / PREV_STATE) as z:
+        assert len(z["F"]) == 1  # the state before the last write: generation 1
+    state = out / "es_state.npz"
+    state.write_bytes(state.read_bytes()[: state.stat().st_size // 2])
+    prev_before = (out / PREV_STATE).read_bytes()
+    p = run_script("optimize_cpg", *TINY_ES, "--generations", 2, "--out", out, "--resume")
+    warnings = [x for x in p.stderr.splitlines() if x.startswith("warning:")]
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert warnings == [f"warning: {state} is damaged (BadZipFile); resuming from the state before it, "
+                        f"{out / PREV_STATE} (generation 2 is run again)"]
+    assert (out / PREV_STATE).read_bytes() == prev_before  # the damaged file was not kept as the one to fall back on
+    p = run_script("optimize_cpg", *TINY_ES, "--generations", 3, "--out", out, "--resume")
+    assert p.returncode == 0 and "warning:" not in p.stderr, p.stderr[-2000:]
+    b = json.loads((out / "cpg.json").read_text())
+    for key in ("params", "best_fitness", "best_generation", "per_omega_progress"):
+        assert b[key] == a[key], key
+    for k, v in _es_arrays(tmp_path / "a").items():
+        np.testing.assert_array_equal(_es_arrays(out)[k], v)
+    strip = lambda f: [r.rsplit(",", 1)[0] for r in f.read_text().splitlines()]  # noqa: E731 - wall_s aside
+    assert strip(out / "history.csv") == strip(tmp_path / "a" / "history.csv")
+
+
+@pytest.mark.sim
+def test_a_damaged_cmaes_state_with_a_damaged_one_before_it_is_one_line_and_changes_nothing(tmp_path):
+    from baselines.optimize import PREV_STATE, OptimizeConfig, optimize
+
+    cfg = OptimizeConfig(omegas=(10.0,), reset_seeds=(0,), steps=20, popsize=2, generations=2)
+    out = tmp_path / "run"
+    optimize(cfg, str(out), workers=0, executor_kind="serial", progress=False)
+    for name in ("es_state.npz", PREV_STATE):
+        (out / name).write_bytes(b"not a state")
+    before = snapshot(out)
+    line = one_error_line(run_script("optimize_cpg", *TINY_ES, "--generations", 3, "--out", out, "--resume"))
+    assert line == (f"error: --resume: {out / 'es_state.npz'} is damaged (ValueError), and so is {out / PREV_STATE} "
+                    "(ValueError); the run cannot continue from them")
+    assert snapshot(out) == before
+
+
+# -------------------------------------------------------------------------------------- learned checkpoints
+def _checkpoint(tmp_path, change) -> str:
+    import torch
+
+    ck = torch.load(os.path.join(ZOO, "ant-mlp", "checkpoint.pt"), map_location="cpu", weights_only=True)
+    change(ck)
+    path = tmp_path / "checkpoint.pt"
+    torch.save(ck, path)
+    return str(path)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda ck: ck["config"].pop("env_id"), "{ck}: its config has no env_id; a checkpoint must name its robot"),
+    (lambda ck: ck["config"].pop("variant"), "{ck}: its config has no variant; a checkpoint must name its robot"),
+    (lambda ck: ck["config"].update(hidden="256"), "{ck}: hidden must be a whole number, got '256'"),
+    (lambda ck: ck["config"].update(num_envs="8"), "{ck}: num_envs must be a whole number, got '8'"),
+    (lambda ck: ck["config"].update(num_envs=8.0), "{ck}: num_envs must be a whole number, got 8.0"),
+    (lambda ck: ck["config"].update(warmup_start="0.2"), "{ck}: warmup_start must be a finite number, got '0.2'"),
+    (lambda ck: ck["config"].update(omegas=10), "{ck}: omegas must be a list, got 10"),
+    (lambda ck: ck["config"].update(omega_range=[8.0]), "{ck}: omega_range must be a list of 2 items, got 1"),
+    (lambda ck: ck.pop("model"), "{ck} is not a cpgbench checkpoint (no model)"),
+    (lambda ck: ck.update(model=[1]), "{ck}: its model must be a mapping, got list"),
+    (lambda ck: ck.update(config=[1]), "{ck}: its config must be a mapping, got list"),
+    (lambda ck: ck["model"].pop("log_std"), "{ck}: its weights do not fit its config (RuntimeError)"),
+    (lambda ck: ck["config"].update(hidden=32), "{ck}: its weights do not fit its config (RuntimeError)"),
+    (lambda ck: ck.update(normalizer={}), "{ck}: its normalizer is damaged or not of AntBulletEnv-v0's observation"),
+])
+def test_a_bad_checkpoint_is_one_line_naming_the_field_and_writes_nothing(tmp_path, change, message):
+    path = _checkpoint(tmp_path, change)
+    line = one_error_line(run_script("evaluate", "--controller", "learned", "--checkpoint", path,
+                                     "--out", tmp_path / "x"))
+    assert line.startswith("error: " + message.format(ck=path)), line
+    assert not (tmp_path / "x").exists()
+
+
+def test_every_shipped_checkpoint_still_loads():
+    import glob
+
+    from learned.policy import LearnedController
+
+    shipped = glob.glob(os.path.join(ZOO, "*", "checkpoint.pt"))
+    assert len(shipped) >= 10 and all(LearnedController(p).cfg for p in shipped)
+
+
+# ---------------------------------------------------------------------------------- gain_sensitivity --replot
+def test_replot_without_the_study_is_one_line_and_writes_nothing(tmp_path):
+    for out in (tmp_path / "absent", tmp_path):
+        line = one_error_line(run_script("gain_sensitivity", "--replot", "--out", out))
+        assert line == (f"error: --replot: no {out / 'sensitivity.csv'} to redraw (run the study into {out} first, "
+                        "without --replot)")
+    assert not (tmp_path / "absent").exists() and os.listdir(tmp_path) == []
+    (tmp_path / "sensitivity.csv").write_text("controller,omega,gain_scale\n")
+    assert one_error_line(run_script("gain_sensitivity", "--replot", "--out", tmp_path)).endswith("holds no rows")
+    (tmp_path / "sensitivity.csv").write_text("controller,omega,gain_scale\ncpg,10,1.0\n")
+    assert one_error_line(run_script("gain_sensitivity", "--replot", "--out", tmp_path)).endswith(
+        "is not a sensitivity CSV (no column relative_progress, mean_abs_torque)")
+    assert os.listdir(tmp_path) == ["sensitivity.csv"]
+
+
+# ------------------------------------------------------------------ one evaluation or selection per --out folder
+@pytest.mark.parametrize("command", [
+    ["evaluate", "--controller", "cpg", "--cpg", os.path.join(ZOO, "cpg-angular", "cpg.json"), "--omegas", 10,
+     "--seeds", 1, "--steps", 20, "--workers", 0],
+    ["select_checkpoint", "--checkpoints", os.path.join(ZOO, "ant-mlp", "checkpoint.pt"), "--omegas", 10,
+     "--seeds", 1, "--steps", 20, "--workers", 0],
+])
+def test_a_second_run_into_an_evaluation_or_selection_folder_is_one_line_and_changes_nothing(tmp_path, command):
+    owner = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        out = tmp_path / "out"
+        out.mkdir()
+        (out / "eval.csv").write_text("kept\n")
+        (out / LOCK_NAME).write_text(f"{owner.pid}\n")
+        before = snapshot(out)
+        line = one_error_line(run_script(*command, "--out", out))
+        assert line == f"error: {out} is in use by another run (pid {owner.pid}); wait for it or choose another --out"
+        assert snapshot(out) == before
+    finally:
+        owner.kill()
+        owner.wait()
