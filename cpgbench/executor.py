@@ -9,7 +9,9 @@ top-level function and every task must carry its own seed.
 A worker that dies does not lose the study: the pool (local or Ray) is rebuilt and the unfinished tasks are
 retried (``retries`` times, each retry said in one line on stderr) before the error propagates; results already
 computed are kept.  Local workers die with their parent (Linux: ``PR_SET_PDEATHSIG``), so a killed study leaves
-no process behind.
+no process behind.  A local Ray instance (started by the executor, not a cluster it joined) outlives a driver
+killed by a signal it cannot catch; a small reaper process waits for the driver and then ends that instance's
+processes (:func:`start_ray_reaper`).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import concurrent.futures as cf
 import multiprocessing as mp
 import os
 import signal
+import subprocess
 import sys
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
@@ -147,6 +150,69 @@ class LocalExecutor(_RetryingExecutor):
             self._pool = None
 
 
+# the reaper: waits until its parent (the driver) is gone, then ends the given processes and every descendant it
+# saw them start, each only if it is still the process it was (same /proc/<pid>/comm; elsewhere: the pids given)
+_REAPER = r"""
+import os, signal, sys, time
+parent, pids = int(sys.argv[1]), [int(p) for p in sys.argv[2:]]
+proc = os.path.isdir("/proc")
+def comm(pid):
+    try:
+        with open(f"/proc/{pid}/comm") as f:
+            return f.read()
+    except OSError:
+        return None
+def descendants(ps):
+    tree, grew = set(ps), bool(proc)
+    while grew:
+        grew = False
+        for d in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            if ppid in tree and int(d) not in tree:
+                tree.add(int(d))
+                grew = True
+    return tree
+# the tree is taken again every second while the parent lives: Ray's agents are the raylet's children, and
+# orphaned once it ends
+known = {}
+while os.getppid() == parent:
+    for p in descendants(pids) - set(known):
+        known[p] = comm(p)
+    time.sleep(1.0)
+for p in pids:
+    known.setdefault(p, comm(p))
+for sig in (signal.SIGTERM, signal.SIGKILL):
+    for p, name in known.items():
+        if not proc or (name is not None and comm(p) == name):
+            try:
+                os.kill(p, sig)
+            except OSError:
+                pass
+    time.sleep(2)
+"""
+
+
+def start_ray_reaper() -> subprocess.Popen | None:
+    """Start a reaper for the local Ray instance this process started: when this process dies, however it dies,
+    the instance's processes (GCS, raylet and its workers, dashboard, monitors) end too.  ``None`` where Ray's node
+    does not say its processes (the reaper needs their pids)."""
+    try:
+        import ray
+
+        node = ray._private.worker._global_node
+        pids = [p.process.pid for procs in node.all_processes.values() for p in procs]
+    except Exception:  # Ray's internals moved: no reaper rather than no executor
+        return None
+    if not pids:
+        return None
+    return subprocess.Popen([sys.executable, "-c", _REAPER, str(os.getpid()), *map(str, pids)],
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+
+
 class RayExecutor(_RetryingExecutor):
     """``ray.util.multiprocessing.Pool``: the process-pool interface on a Ray cluster (or a local instance)."""
 
@@ -158,9 +224,12 @@ class RayExecutor(_RetryingExecutor):
             from ray.util.multiprocessing import Pool
         except ImportError:
             raise CpgbenchError("the ray executor needs Ray: pip install 'cpgbench[ray]'") from None
+        self.reaper = None
         if not ray.is_initialized():
             kw = {"address": ray_address} if ray_address else {"num_cpus": workers or os.cpu_count()}
             ray.init(ignore_reinit_error=True, log_to_driver=False, include_dashboard=False, **kw)
+            if not ray_address:  # a local instance, this process's own: it must not outlive it
+                self.reaper = start_ray_reaper()
         self.workers = workers or int(ray.cluster_resources().get("CPU", 1))
         self.retries = retries
         self._address = ray_address

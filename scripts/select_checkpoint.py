@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 
 from cpgbench_scripts._cli import CommandParser, HelpFormatter, add_episode_flags, default_omegas, load_controller, run
 
@@ -30,9 +31,14 @@ def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, 
     from learned.checks import check_row
 
     cache = os.path.join(out, "candidates", f"{label}.json")
+    row = None
     if a.resume and os.path.exists(cache):
-        with open(cache) as f:
-            row = json.load(f)
+        try:
+            with open(cache) as f:
+                row = json.load(f)
+        except (OSError, ValueError) as exc:  # a cache only: checked again, nothing is lost
+            print(f"warning: {cache} is damaged ({type(exc).__name__}); checking {label} again", file=sys.stderr)
+    if isinstance(row, dict):
         want = json.loads(json.dumps([path, first_seed, seeds, list(a.omegas), a.steps, asdict(crit)]))  # as stored
         if [row.get(k) for k in ("checkpoint", "first_seed", "seeds", "omegas", "steps", "criteria")] == want:
             print(f"{label}: reused {cache}")

@@ -1,3 +1,5 @@
+import os
+
 import pytest
 
 ray = pytest.importorskip("ray")
@@ -62,3 +64,61 @@ def test_ray_executor_retries_a_dead_actors_tasks(tmp_path, capsys):
         ray.shutdown()
     assert (tmp_path / "died").exists()
     assert "warning: a ray worker died" in capsys.readouterr().err
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_a_killed_driver_leaves_no_ray_process_behind(tmp_path):
+    """kill -9 of a driver that started a local Ray instance: its reaper ends GCS, raylet, workers and agents."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = ("import json, sys, ray\n"
+            "from cpgbench.executor import make_executor\n"
+            "ex = make_executor('ray', workers=1)\n"
+            "assert ex.map(abs, [-1, -2]) == [1, 2]\n"
+            "node = ray._private.worker._global_node\n"
+            "print(json.dumps([p.process.pid for ps in node.all_processes.values() for p in ps]), flush=True)\n"
+            "sys.stdin.read()\n")
+    root = os.path.join(os.path.dirname(__file__), "..")
+    driver = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              text=True, cwd=root)
+    pids = json.loads(driver.stdout.readline())
+    time.sleep(3)  # the reaper takes the process tree every second
+    pids = sorted(set(pids) | _descendants(driver.pid))  # with the raylet's workers and agents
+    assert len(pids) > 5 and all(_alive(p) for p in pids)
+    driver.send_signal(signal.SIGKILL)
+    driver.wait()
+    deadline = time.time() + 30
+    while time.time() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.5)
+    assert not [p for p in pids if _alive(p)]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"  # a zombie has ended
+    except OSError:
+        return False
+
+
+def _descendants(pid: int) -> set[int]:
+    tree, grew = {pid}, True
+    while grew:
+        grew = False
+        for d in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            if ppid in tree and int(d) not in tree:
+                tree.add(int(d))
+                grew = True
+    tree.discard(pid)
+    return tree

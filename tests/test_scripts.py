@@ -95,9 +95,13 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     script(*args, "--candidates-only")
     assert sorted(os.listdir(tmp_path / "candidates")) == ["t-0.000M.json", "t-1.499M.json"]
     assert not (tmp_path / "selection.json").exists()
+    # a damaged cache file is only a cache: that candidate is checked again, with a warning
+    good = (tmp_path / "candidates" / "t-0.000M.json").read_text()
+    (tmp_path / "candidates" / "t-0.000M.json").write_text(good[: len(good) // 2])
     # two selection stages: only the candidate that passed reset seed 0 is checked on reset seed 1
     p = script(*args, "--resume", "--stages", 2)
-    assert p.stdout.count("reused") == 2  # same files, seeds and criteria
+    assert p.stdout.count("reused") == 1 and "t-0.000M.json is damaged" in p.stderr  # the intact one reused
+    assert json.loads((tmp_path / "candidates" / "t-0.000M.json").read_text()) == json.loads(good)
     sel = json.loads((tmp_path / "selection.json").read_text())
     assert [c["label"] for c in sel["candidates"]] == ["t-0.000M", "t-1.499M"]  # sorted by training steps
     assert [c["stage_passes"] for c in sel["candidates"]] == [[False, None], [True, True]]
