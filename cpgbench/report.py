@@ -4,14 +4,15 @@ controller's provenance, and a plain verdict on the thesis's claims with the evi
 
 :func:`build_report` writes ``report.md`` (GitHub-flavoured markdown), ``report.json`` and the figures from
 evaluator records; :func:`rebuild_report` writes them again from a report folder's stored ``eval_<name>.csv``
-files and ``report.json``, without simulating."""
+files and ``report.json``, without simulating, or (:func:`redraw_gait_traces`) running again only the episodes its
+gait diagrams show."""
 
 from __future__ import annotations
 
 import math
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Collection, Sequence
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from cpgbench.robots import CONTROL_DT
 from cpgbench.stats import mean_ci, tracking
 
 DASH = "—"
+TRACE_RTOL = 1e-6  # an episode run again for its gait diagram: its progress return the stored one's to this
 # (record key, column header, significant digits, scale): headers carry the units, cells only numbers
 COLUMNS = (("cycle_omega", "cycle freq. (rad/s)", 4, 1.0), ("observed_omega", "observed gait freq. (rad/s)", 4, 1.0),
            ("omega_error", "error vs cycle (%)", 2, 100.0), ("progress_return", "progress return", 3, 1.0),
@@ -574,8 +576,9 @@ def _gait_figures(entries: dict[str, dict], colors: dict, out: str) -> tuple[lis
     return drawn, kept, absent
 
 
-def _figures(entries: dict[str, dict], out: str, b: dict) -> dict:
-    """All figures: (file, caption) pairs, the gait diagrams and their table, notes on what was not drawn."""
+def _figures(entries: dict[str, dict], out: str, b: dict, redrawn: Collection[str] = ()) -> dict:
+    """All figures: (file, caption) pairs, the gait diagrams and their table, notes on what was not drawn and on
+    the gait diagrams drawn from episodes run again (``redrawn``, :func:`redraw_gait_traces`)."""
     colors = plots.controller_colors(entries)
     per = f"{_seeds_text(b)} x {_steps_text(b)} per point"
     steps = f"progress return per episode of {_steps_text(b)}"
@@ -598,16 +601,24 @@ def _figures(entries: dict[str, dict], out: str, b: dict) -> dict:
                                    "top of each other there)."),
             ("power_vs_progress.png", "Mean mechanical power against progress return, one dot per episode.")]
     drawn, kept, absent = _gait_figures(entries, colors, out)
+    gaits = drawn + [f for _, f in kept]
+    again = [f for f in gaits if f in set(redrawn)]
+    kept = [(n, f) for n, f in kept if f not in again]
     notes = []
     if kept:
         notes.append(f"The {len(kept)} gait diagrams were drawn by the run that simulated these episodes; rebuilding "
                      "from the stored CSVs does not redraw them (the CSVs hold no per-step foot contacts).")
+    if again:
+        notes.append(f"The {len(again)} gait diagrams were drawn from their episodes run again (python "
+                     "scripts/report.py --rebuild --redraw-gaits): the stored evaluation's reset seed, steps and env "
+                     f"settings, each episode's progress return the stored CSV's to within {TRACE_RTOL:.0e} relative."
+                     .replace("e-0", "e-"))
     if absent:
         who = ", ".join(dict.fromkeys(n for n, _ in absent))
         notes.append(f"No gait diagrams for {who}: they need the episodes' per-step foot contacts, which the "
                      "stored CSVs do not hold; a run of the report with its controllers draws them.")
-    gaits = drawn + [f for _, f in kept]
-    return {"figures": figs, "gaits": gaits, "gait_table": _gait_table(entries, set(gaits)), "notes": notes}
+    return {"figures": figs, "gaits": gaits, "gait_table": _gait_table(entries, set(gaits)), "notes": notes,
+            "redrawn": again}
 
 
 def _gait_table(entries: dict[str, dict], files: set[str]) -> list[str]:
@@ -643,9 +654,12 @@ def _head(entries: dict[str, dict], data: dict) -> list[str]:
             f"same evaluator on {grid}.", "", "How to read the numbers:", "", *TERMS, ""]
 
 
-def build_report(entries: dict[str, dict], out: str) -> dict:
+def build_report(entries: dict[str, dict], out: str, redrawn: Collection[str] = ()) -> dict:
     """``entries``: name -> {"describe": ..., "records": [...], "trained": [...], "control": ...}; writes
-    ``out/report.md``, ``out/report.json`` and the figures, and returns what report.json holds."""
+    ``out/report.md``, ``out/report.json`` and the figures, and returns what report.json holds.  ``redrawn``: the
+    gait diagram files whose episodes a rebuild ran again (:func:`redraw_gait_traces`), drawn now or kept;
+    report.json lists them as ``gaits_redrawn`` (absent when none), so that a later rebuild that keeps them says
+    so too."""
     if not entries:
         raise CpgbenchError("the report needs at least one controller")
     for n, e in entries.items():
@@ -664,8 +678,10 @@ def build_report(entries: dict[str, dict], out: str) -> dict:
         md += _section(name, e, data["controllers"][name])
     claims_md, data["claims"] = _claims(entries, data)
     b = _merged([c["budget"] for c in data["controllers"].values()])
-    figs = _figures(entries, out, b)
+    figs = _figures(entries, out, b, redrawn)
     data["figures"], data["figure_notes"] = [f for f, _ in figs["figures"]] + figs["gaits"], figs["notes"]
+    if figs["redrawn"]:
+        data["gaits_redrawn"] = figs["redrawn"]
     md += claims_md + ["## Figures", "", "One colour per controller, the same in every figure."]
     for f, caption in figs["figures"]:
         md += ["", caption, "", f"![{f}]({f})"]
@@ -697,13 +713,88 @@ def _stored_entry(out: str, path: str, name: str, c) -> dict:
     return {"describe": c["describe"], "records": recs, "trained": tuple(c["trained"]), "control": c["control"]}
 
 
-def rebuild_report(out: str) -> dict:
+def gait_episodes(entries: dict[str, dict]) -> list[tuple[str, dict]]:
+    """The stored episodes the gait diagrams show, as (controller, record): per controller the first record (the
+    first reset seed's episode) at its lowest and at its highest omega."""
+    out = []
+    for n, e in entries.items():
+        ws = sorted({r["omega"] for r in e["records"]})
+        out += [(n, next(r for r in e["records"] if r["omega"] == w)) for w in dict.fromkeys((ws[0], ws[-1]))]
+    return out
+
+
+def _env_overrides(ctrl, rec: dict) -> dict:
+    """The env settings a stored episode ran with (its CSV row's position gain and torque scale) where they
+    differ from the controller's own."""
+    own = {"torque_scale": 1.0, **ctrl.env_kwargs()}
+    out = {}
+    for k in ("position_gain", "torque_scale"):
+        v = rec.get(k)
+        if isinstance(v, (int, float)) and math.isfinite(v) and v != own.get(k):
+            out[k] = float(v)
+    return out
+
+
+def redraw_gait_traces(entries: dict[str, dict], load: Callable[[str, dict], object], out: str, executor=None,
+                       progress=None) -> list[str]:
+    """Run again, through the evaluator, the episodes the gait diagrams show (:func:`gait_episodes`: one per
+    controller and its lowest and highest omega) with their stored reset seed, steps and env settings, keeping
+    their traces, and put each trace on its stored record; returns the gait diagram files.
+
+    ``load(name, entry)`` gives the controller ``entry`` was evaluated with.  Each episode must be the stored
+    one: its progress return the stored CSV row's (``out/eval_<name>.csv``) to within :data:`TRACE_RTOL`
+    relative, else a one-line :class:`CpgbenchError` naming the controller and omega."""
+    from cpgbench.evaluator import EpisodeTask, run_episode
+    from cpgbench.executor import SerialExecutor
+
+    eps, ctrls = gait_episodes(entries), {}
+    for n, rec in eps:
+        if n not in ctrls:
+            ctrls[n] = load(n, entries[n])
+            ctrls[n].name = n
+        if ctrls[n].env_id != rec["env"]:
+            raise CpgbenchError(f"{n}: its controller file is for {ctrls[n].env_id}, its stored evaluation ran on "
+                                f"{rec['env']}")
+    tasks = [EpisodeTask(ctrls[n], rec["env"], float(rec["omega"]), int(rec["seed"]), int(rec["steps"]),
+                         _env_overrides(ctrls[n], rec), keep_trace=True) for n, rec in eps]
+    news = (executor or SerialExecutor()).map(run_episode, tasks, progress=progress)
+    bad = [(n, rec, new) for (n, rec), new in zip(eps, news) if not math.isclose(
+        float(new["progress_return"]), float(rec["progress_return"]), rel_tol=TRACE_RTOL, abs_tol=1e-9)]
+    if bad:
+        n, rec, new = bad[0]
+        more = ", ".join(f"{m} at omega {r['omega']:g}" for m, r, _ in bad[1:])
+        raise CpgbenchError(
+            f"{n} at omega {rec['omega']:g}: the episode run again for its gait diagram (reset seed {rec['seed']}, "
+            f"{rec['steps']} steps) has progress return {new['progress_return']:.9g}, its row in "
+            f"{os.path.join(out, f'eval_{n}.csv')} {rec['progress_return']:.9g}: not the stored episode (its "
+            "controller file, the code or this machine's floating point differ from the evaluation's?); nothing "
+            f"redrawn{f' (also not the stored episode: {more})' if more else ''}")
+    for (_, rec), new in zip(eps, news):
+        rec["trace"] = new["trace"]
+    return [gait_file(n, rec["omega"]) for n, rec in eps]
+
+
+def _stored_redrawn(path: str, old: dict) -> list[str]:
+    v = old.get("gaits_redrawn", [])
+    if not isinstance(v, list) or not all(isinstance(f, str) for f in v):
+        raise CpgbenchError(f"{path}: gaits_redrawn is not a list of file names")
+    return v
+
+
+def rebuild_report(out: str, load: Callable[[str, dict], object] | None = None, executor=None,
+                   progress=None) -> dict:
     """Write ``out``'s report.md, report.json and figures again from its stored ``eval_<name>.csv`` files and
     ``report.json`` (descriptions, trained omegas, control, per-omega notes), without simulating.  The gait
-    diagrams need per-step traces the CSVs do not hold: those already there are kept (``figure_notes`` says)."""
+    diagrams need per-step traces the CSVs do not hold: those already there are kept (``figure_notes`` says);
+    with ``load`` (see :func:`redraw_gait_traces`, which runs on ``executor`` with ``progress``) their episodes
+    are run again and checked against the CSVs, and the diagrams redrawn."""
     path = os.path.join(out, "report.json")
     old = read_json(path, "nothing to rebuild: {path} not found", "{path} is not a report.json ({exc})")
     ctrls = old.get("controllers") if isinstance(old, dict) else None
     if not isinstance(ctrls, dict) or not ctrls:
         raise CpgbenchError(f"{path} is not a report.json (no 'controllers')")
-    return build_report({n: _stored_entry(out, path, n, c) for n, c in ctrls.items()}, out)
+    entries = {n: _stored_entry(out, path, n, c) for n, c in ctrls.items()}
+    redrawn = _stored_redrawn(path, old)
+    if load is not None:
+        redrawn = redraw_gait_traces(entries, load, out, executor, progress)
+    return build_report(entries, out, redrawn)

@@ -1,7 +1,8 @@
 #!/usr/bin/env python
 """The side-by-side reward and torque report: a CPG and learned policies over the same omegas and seeds,
 through the shared evaluator; writes report.md, report.json and figures.  --rebuild writes them again from a
-report folder's stored files, without simulating."""
+report folder's stored files, without simulating; --rebuild --redraw-gaits also runs again the few episodes its
+gait diagrams show, and redraws them."""
 
 from __future__ import annotations
 
@@ -32,8 +33,29 @@ def make_parser() -> argparse.ArgumentParser:
     ap.add_argument("--rebuild", action="store_true",
                     help="write report.md, report.json and the figures in --out again from its eval_NAME.csv files "
                          "and report.json, without simulating (the gait diagrams need per-step traces the CSVs "
-                         "lack: those already in --out are kept)")
+                         "lack: those already in --out are kept, unless --redraw-gaits)")
+    ap.add_argument("--redraw-gaits", action="store_true",
+                    help="with --rebuild: redraw the gait diagrams too, simulating the episodes they show (one per "
+                         "controller at its lowest and at its highest omega, first reset seed) again, with the stored "
+                         "evaluation's reset seed, steps and env settings, on --executor / --workers; each "
+                         "controller is loaded from the file report.json names, and each episode's progress return "
+                         "must match its eval_NAME.csv row (within 1e-6 relative), else an error")
     return ap
+
+
+def stored_controller(name: str, entry: dict):
+    """The controller a stored report evaluated as ``name``, loaded again from the file its report.json entry
+    names (a cpg.json or a checkpoint.pt; relative to the repository, as the report stores it)."""
+    from cpgbench.errors import CpgbenchError
+    from cpgbench.io import ROOT
+
+    f = entry["describe"].get("file")
+    kind = {".json": "cpg", ".pt": "learned"}.get(os.path.splitext(f)[1]) if isinstance(f, str) else None
+    if kind is None:
+        raise CpgbenchError(f"{name}: its report.json entry names no cpg.json or checkpoint.pt file ({f!r}), so "
+                            "--redraw-gaits cannot run it again")
+    path = f if os.path.isabs(f) or not os.path.exists(os.path.join(ROOT, f)) else os.path.join(ROOT, f)
+    return load_controller(kind, path, env_id=entry["records"][0]["env"])  # named `name` by the rebuild
 
 
 def rebuild(a: argparse.Namespace) -> None:
@@ -43,7 +65,17 @@ def rebuild(a: argparse.Namespace) -> None:
     if a.cpgs or a.checkpoints or a.video:
         raise CpgbenchError("--rebuild reads its controllers from --out's report.json: give no --cpgs, "
                             "--checkpoints or --video")
-    rebuild_report(a.out)  # what could not be redrawn is said at the end of report.md
+    if not a.redraw_gaits:
+        rebuild_report(a.out)  # what could not be redrawn is said at the end of report.md
+    else:
+        from cpgbench.executor import make_executor
+
+        with make_executor(a.executor, a.workers) as ex:
+            bar, cb = progress_bar(None, "redraw gaits")  # episodes run again: 2 per controller (1 at one omega)
+            try:
+                rebuild_report(a.out, load=stored_controller, executor=ex, progress=cb)
+            finally:
+                bar.close()
     print(open(os.path.join(a.out, "report.md")).read())
 
 
@@ -54,6 +86,11 @@ def main(argv: list[str] | None = None) -> None:
     from cpgbench.report import build_report
 
     a = make_parser().parse_args(argv)
+    if a.redraw_gaits and not a.rebuild:
+        from cpgbench.errors import CpgbenchError
+
+        raise CpgbenchError("--redraw-gaits goes with --rebuild (a run with --cpgs / --checkpoints draws the gait "
+                            "diagrams anyway)")
     if a.rebuild:
         return rebuild(a)
     check_video_flags(a)

@@ -249,3 +249,50 @@ def test_the_rebuild_command(synthetic, tmp_path):
     p = run_script("report.py", "--rebuild", "--out", d, "--cpgs", "x.json")
     assert p.returncode == 2 and p.stderr.startswith("error: --rebuild reads its controllers") and \
         len(p.stderr.strip().splitlines()) == 1
+
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.sim
+def test_rebuild_with_redraw_gaits_runs_the_diagrams_episodes_again_and_checks_them(tmp_path):
+    d = tmp_path / "rep"  # a tiny report: a CPG and a learned policy of the zoo, 2 omegas x 2 reset seeds x 40 steps
+    p = run_script("report.py", "--cpgs", os.path.join(ROOT, "zoo", "cpg-thesis", "cpg.json"), "--checkpoints",
+                   os.path.join(ROOT, "zoo", "ant-mlp", "checkpoint.pt"), "--omegas", 10, 25, "--seeds", 2,
+                   "--steps", 40, "--workers", 0, "--out", d)
+    assert p.returncode == 0, p.stderr
+    gaits = [f"gait_{n}_omega{w}.png" for n in ("cpg-thesis", "ant-mlp") for w in (10, 25)]
+    before = (d / "report.md").read_text()
+    for f in gaits:
+        (d / f).write_bytes(b"old")  # as a diagram an older version drew
+    rebuild_report(str(d))  # without the flag: kept, and said so
+    assert all((d / f).read_bytes() == b"old" for f in gaits)
+    assert "rebuilding from the stored CSVs does not redraw" in (d / "report.md").read_text()
+
+    p = run_script("report.py", "--rebuild", "--redraw-gaits", "--workers", 0, "--out", d)
+    assert p.returncode == 0, p.stderr
+    for f in gaits:
+        assert (d / f).read_bytes()[:8] == PNG_MAGIC, f
+    text, data = (d / "report.md").read_text(), json.loads((d / "report.json").read_text())
+    assert text.split("## Figures")[0] == before.split("## Figures")[0]  # the numbers are the stored ones
+    assert "does not redraw" not in text and "were drawn from their episodes run again" in text
+    assert data["gaits_redrawn"] == gaits and len(data["figure_notes"]) == 1
+    rebuild_report(str(d))  # a later rebuild without the flag keeps them, and says what drew them
+    assert (d / "report.md").read_text() == text and json.loads((d / "report.json").read_text()) == data
+
+    rows = (d / "eval_cpg-thesis.csv").read_text().splitlines()
+    i = next(k for k, r in enumerate(rows) if r.startswith("cpg-thesis,AntBulletEnv-v0,25.0,0,"))
+    cells = rows[i].split(",")
+    cells[5] = repr(float(cells[5]) * (1 + 1e-5))  # progress_return: no longer the episode the sim gives
+    rows[i] = ",".join(cells)
+    (d / "eval_cpg-thesis.csv").write_text("\n".join(rows) + "\n")
+    drawn = {f: (d / f).read_bytes() for f in gaits}
+    (d / "gait_ant-mlp_omega10.png").write_bytes(b"old")
+    p = run_script("report.py", "--rebuild", "--redraw-gaits", "--workers", 0, "--out", d)
+    err = p.stderr.strip().splitlines()[-1]  # after the progress bar: one line
+    assert p.returncode == 2 and err.startswith("error: cpg-thesis at omega 25: the episode run again"), p.stderr
+    assert "eval_cpg-thesis.csv" in err and "nothing redrawn" in err and p.stderr.count("error:") == 1
+    assert (d / "gait_ant-mlp_omega10.png").read_bytes() == b"old"  # refused before drawing anything
+    assert all((d / f).read_bytes() == drawn[f] for f in gaits if f != "gait_ant-mlp_omega10.png")
+    p = run_script("report.py", "--redraw-gaits", "--out", d)
+    assert p.returncode == 2 and "--redraw-gaits goes with --rebuild" in p.stderr
