@@ -14,6 +14,7 @@ from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError, check_omega
 from cpgbench.oscillator import FORMS, R0
 from learned.extensions.clock_decode import ClockDecodeConfig
+from learned.extensions.mirror import MirrorConfig
 
 CONFIG_VERSION = 2
 VARIANTS = ("cvae", "vae", "mlp")
@@ -101,6 +102,8 @@ class TrainConfig:
     policy_omega_fixed: float = 0.0
     # the clock-decoding term (learned/extensions/clock_decode.py); None = off
     clock_decode: ClockDecodeConfig | None = None
+    # the mirror-symmetry term (learned/extensions/mirror.py); None = off
+    mirror: MirrorConfig | None = None
 
     def __post_init__(self):
         if self.version != CONFIG_VERSION:
@@ -115,6 +118,10 @@ class TrainConfig:
             if not isinstance(self.clock_decode, ClockDecodeConfig):
                 raise CpgbenchError(f"clock_decode must be a ClockDecodeConfig or None, got {self.clock_decode!r}")
             self.clock_decode.check(self)
+        if self.mirror is not None:
+            if not isinstance(self.mirror, MirrorConfig):
+                raise CpgbenchError(f"mirror must be a MirrorConfig or None, got {self.mirror!r}")
+            self.mirror.check(self)
         if (self.num_envs * self.n_steps) % self.minibatches:
             raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
         if self.timesteps < self.num_envs * self.n_steps:
@@ -196,8 +203,8 @@ class TrainConfig:
         unknown = sorted(set(d) - names)
         if unknown:
             raise CpgbenchError(f"unknown config keys: {', '.join(unknown)}")
-        for f in fields(TrainConfig):  # omega_range and clock_decode default to None: checked below
-            if f.name in d and f.name not in ("omega_range", "clock_decode"):
+        for f in fields(TrainConfig):  # omega_range, clock_decode and mirror default to None: checked below
+            if f.name in d and f.name not in ("omega_range", "clock_decode", "mirror"):
                 require_like(d[f.name], default_of(f), f.name)
         if d.get("omega_range") is not None:
             for i, w in enumerate(require_list(d["omega_range"], "omega_range", length=2)):
@@ -206,6 +213,10 @@ class TrainConfig:
             for f in fields(ClockDecodeConfig):
                 if f.name in d["clock_decode"]:
                     require_like(d["clock_decode"][f.name], default_of(f), field("clock_decode", f.name))
+        if isinstance(d.get("mirror"), dict):
+            for f in fields(MirrorConfig):
+                if f.name in d["mirror"]:
+                    require_like(d["mirror"][f.name], default_of(f), field("mirror", f.name))
         d = dict(d)
         if "omegas" in d:
             d["omegas"] = tuple(d["omegas"])
@@ -216,6 +227,11 @@ class TrainConfig:
             if bad:
                 raise CpgbenchError(f"unknown clock_decode keys: {', '.join(bad)}")
             d["clock_decode"] = ClockDecodeConfig(**d["clock_decode"])
+        if isinstance(d.get("mirror"), dict):
+            bad = sorted(set(d["mirror"]) - {f.name for f in fields(MirrorConfig)})
+            if bad:
+                raise CpgbenchError(f"unknown mirror keys: {', '.join(bad)}")
+            d["mirror"] = MirrorConfig(**d["mirror"])
         return TrainConfig(**d)
 
     @staticmethod

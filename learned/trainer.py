@@ -170,6 +170,8 @@ class Trainer:
         self.agent = build_agent(cfg, self.extensions)
         self.opt = make_optimizer(self.agent, cfg.lr)
         self.norm = Normalizer(self.obs_dim, cfg.num_envs, cfg.gamma)
+        for ext in self.extensions:  # one object for the run: a resume loads its statistics into it
+            ext.bind(self.norm)
         self.gen = torch.Generator().manual_seed(cfg.seed)
         # the code that runs is the code at start: HEAD may move while a long run goes on
         self.commits: list[str] = []

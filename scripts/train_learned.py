@@ -63,6 +63,9 @@ def make_parser() -> argparse.ArgumentParser:
     ap.add_argument("--clock-decode", type=float, default=None, metavar="COEF",
                     help="clock recipe: also pay COEF x the ramp x how much better the clock's state decodes the "
                          "next observation than omega alone does (0 = off, the default; clock-gain: 1)")
+    ap.add_argument("--mirror", type=float, default=None, metavar="COEF",
+                    help="Ant: add COEF x the left-right mirror loss, the policy mean's squared distance from "
+                         "mirror symmetry (learned/extensions/mirror.py; 0 = off, the default)")
     _add_ppo_flags(ap, d)
     _add_run_flags(ap, d)
     return ap
@@ -110,7 +113,7 @@ def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
 
 def config_from_args(a: argparse.Namespace):
     from learned.config import table_defaults
-    from learned.extensions import ClockDecodeConfig
+    from learned.extensions import ClockDecodeConfig, MirrorConfig
 
     over = {k: getattr(a, k) for k in PLAIN_FIELDS}
     over.update({k: getattr(a, k) for k in RECIPE_FIELDS if getattr(a, k) is not None})
@@ -122,6 +125,8 @@ def config_from_args(a: argparse.Namespace):
         over["omegas"] = tuple(a.omegas)
     if a.clock_decode is not None:
         over["clock_decode"] = ClockDecodeConfig(coef=a.clock_decode) if a.clock_decode != 0 else None
+    if a.mirror is not None:
+        over["mirror"] = MirrorConfig(coef=a.mirror) if a.mirror != 0 else None
     return table_defaults(a.env, a.variant, a.recipe, **over)
 
 

@@ -4,14 +4,19 @@ from __future__ import annotations
 
 from learned.extensions.base import Extension, Step
 from learned.extensions.clock_decode import ClockDecode, ClockDecodeConfig
+from learned.extensions.mirror import Mirror, MirrorConfig
 
 # every extension's progress.csv columns, in log order
-COLUMNS = ClockDecode.columns
+COLUMNS = ClockDecode.columns + Mirror.columns
 
 
 def make_extensions(cfg) -> list[Extension]:
     """The extensions a training config (:class:`learned.config.TrainConfig`) switches on, in a fixed order."""
-    return [ClockDecode(cfg.clock_decode)] if cfg.clock_decode is not None else []
+    out: list[Extension] = [ClockDecode(cfg.clock_decode)] if cfg.clock_decode is not None else []
+    if cfg.mirror is not None:
+        out.append(Mirror(cfg.mirror))
+    return out
 
 
-__all__ = ["COLUMNS", "ClockDecode", "ClockDecodeConfig", "Extension", "Step", "make_extensions"]
+__all__ = ["COLUMNS", "ClockDecode", "ClockDecodeConfig", "Extension", "Mirror", "MirrorConfig", "Step",
+           "make_extensions"]

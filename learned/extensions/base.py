@@ -5,6 +5,8 @@ An extension is a term beside the recipe's own.  The trainer calls, and only cal
 - :meth:`Extension.attach` once, on the freshly built agent (before the optimizer, so that Adam covers the modules
   it adds and the checkpoint holds them); :attr:`Extension.module_names` lists those modules, each fitted beside
   PPO with a gradient clip of its own (its loss must not shrink the policy's step through a shared norm);
+- :meth:`Extension.bind` once, with the trainer's observation normalizer (the same object for the whole run: a
+  resume loads its statistics into it), for an extension that needs the observation's scale;
 - :meth:`Extension.reward` at every control step of a rollout where the intrinsic reward is paid: its reward per
   env, added to the intrinsic reward;
 - :meth:`Extension.rollout_log` after each rollout: what it logs for it;
@@ -37,6 +39,10 @@ class Extension:
 
     def attach(self, agent: torch.nn.Module) -> None:
         """Add this extension's modules to ``agent`` (named :attr:`module_names`)."""
+
+    def bind(self, normalizer) -> None:
+        """Keep the trainer's observation normalizer (:class:`learned.normalize.Normalizer`) if this extension needs
+        it: its ``obs_rms`` statistics are current whenever :meth:`losses` runs."""
 
     def reward(self, agent: torch.nn.Module, step: Step) -> np.ndarray:
         """The reward paid per env at ``step`` (added to the intrinsic reward)."""
