@@ -146,9 +146,12 @@ def run_lock(folder: str) -> Iterator[None]:
             os.remove(lock)
 
 
-def check_writable_folder(folder: str, flag: str = "--out") -> None:
-    """A one-line error, before any compute, when ``folder`` cannot hold a run: a file stands there, or it (or
-    the nearest existing folder above it) cannot be written to."""
+MIN_FREE_MB = 64  # what a run folder needs at least: checkpoints (a few MB each, kept copies), logs, plots
+
+
+def check_writable_folder(folder: str, flag: str = "--out", min_free_mb: float = MIN_FREE_MB) -> None:
+    """A one-line error, before any compute, when ``folder`` cannot hold a run: a file stands there, it (or
+    the nearest existing folder above it) cannot be written to, or its disk has less than ``min_free_mb`` free."""
     path = os.path.abspath(folder)
     if os.path.exists(path) and not os.path.isdir(path):
         raise CpgbenchError(f"{flag} {folder} is a file, not a folder")
@@ -162,6 +165,14 @@ def check_writable_folder(folder: str, flag: str = "--out") -> None:
         raise CpgbenchError(f"{flag} {folder}: {probe} is a file, not a folder")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise CpgbenchError(f"{flag} {folder}: {probe} is not writable")
+    try:
+        st = os.statvfs(probe)
+    except (OSError, AttributeError):  # no statvfs here: the write itself will say
+        return
+    free_mb = st.f_bavail * st.f_frsize / 2**20
+    if free_mb < min_free_mb:
+        raise CpgbenchError(f"{flag} {folder}: only {free_mb:.0f} MB free on its disk; a run needs at least "
+                            f"{min_free_mb:.0f} MB")
 
 
 def describe_os_error(exc: OSError, what: str) -> str:

@@ -181,6 +181,28 @@ def test_a_full_disk_is_one_line_and_leaves_no_partial_file(tmp_path, monkeypatc
     assert not [f for f in os.listdir(tmp_path / "run") if "tmp" in f]
 
 
+@pytest.mark.parametrize("script, args", [
+    ("train_learned", ["--variant", "mlp", "--timesteps", 128, "--num-envs", 2, "--n-steps", 64, "--workers", 0]),
+    ("optimize_cpg", ["--popsize", 2, "--generations", 1, "--omegas", 10, "--reset-seeds", 0, "--steps", 20,
+                      "--workers", 0]),
+])
+def test_a_disk_too_full_for_a_run_is_one_line_before_any_compute(script, args, tmp_path, monkeypatch):
+    """A disk with less free space than a run folder needs: refused up front, nothing written."""
+    real = os.statvfs
+
+    class Nearly(tuple):  # statvfs of the real disk with 10 MB free
+        def __getattr__(self, name):
+            st = real(str(tmp_path))
+            return 10 * 2**20 // st.f_frsize if name == "f_bavail" else getattr(st, name)
+
+    monkeypatch.setattr(os, "statvfs", lambda _p: Nearly())
+    p = run_script(script, *args, "--out", tmp_path / "run")
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines()[-1] == (f"error: --out {tmp_path / 'run'}: only 10 MB free on its disk; a run "
+                                                 "needs at least 64 MB")
+    assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize("args, message", [
     (["evaluate", "--controller", "cpg", "--cpg", "x.json", "--workers", "100000", "--out", "{tmp}/x"],
      "--workers 100000 is more than"),
