@@ -13,6 +13,7 @@ from cpgbench.zoo import glance_markdown, replace_between
 
 BENCH_BEGIN, BENCH_END = "<!-- benchmark-table -->", "<!-- /benchmark-table -->"
 EULER_BEGIN, EULER_END = "<!-- euler-table -->", "<!-- /euler-table -->"
+KERNELS_BEGIN, KERNELS_END = "<!-- kernels-table -->", "<!-- /kernels-table -->"
 
 
 def euler_markdown(dt: float = CONTROL_DT) -> str:
@@ -43,6 +44,19 @@ def benchmark_markdown(path: str) -> str:
     return "\n".join(lines)
 
 
+def kernels_markdown(path: str) -> str:
+    """``scripts/profile_training.py --kernels``'s JSON: one minibatch step per model and way of running it, beside
+    its arithmetic floor."""
+    with open(path) as f:
+        rows = json.load(f)["kernels"]
+    lines = ["| model | run | ms per minibatch step | µs per collected sample | GFLOP per step | achieved GFLOP/s | "
+             "matmul GFLOP/s here | floor µs per sample | warm-up s |", "|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['model']} | {r['run']} | {r['ms_per_minibatch_step']:.2f} | {r['us_per_sample']:,.0f} | "
+              f"{r['gflop_per_step']:.3f} | {r['achieved_gflops']:.1f} | {r['matmul_gflops']:.1f} | "
+              f"{r['floor_us_per_sample']:,.0f} | {r['warmup_s']:.1f} |" for r in rows]
+    return "\n".join(lines)
+
+
 def regenerate(root: str) -> dict[str, str]:
     """path -> the file's text with its generated tables brought up to date (files that have none are left out)."""
     zoo = os.path.join(root, "zoo")
@@ -50,7 +64,8 @@ def regenerate(root: str) -> dict[str, str]:
         os.path.join(root, "README.md"): [(lambda: glance_markdown(zoo), None)],
         os.path.join(root, "docs", "errata.md"): [(euler_markdown, (EULER_BEGIN, EULER_END))],
         os.path.join(root, "docs", "performance.md"): [
-            (lambda: benchmark_markdown(os.path.join(zoo, "benchmark.json")), (BENCH_BEGIN, BENCH_END))],
+            (lambda: benchmark_markdown(os.path.join(zoo, "benchmark.json")), (BENCH_BEGIN, BENCH_END)),
+            (lambda: kernels_markdown(os.path.join(zoo, "profile_kernels.json")), (KERNELS_BEGIN, KERNELS_END))],
     }
     out = {}
     for path, blocks in targets.items():

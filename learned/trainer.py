@@ -375,10 +375,10 @@ class Trainer:
         t0 = time.time()
         ro, extra = self.collect()
         t1 = time.time()
-        # the update runs while the env workers idle: give it the cores the workers were using
-        torch.set_num_threads(max(1, min(cfg.workers, os.cpu_count() or 1)))
+        # the update runs on one thread whatever --workers is: a second thread changes the minibatches' sums (so the
+        # numbers would depend on --workers), gains the default recipe nothing and collapses beside a busy
+        # process (docs/performance.md); tests/test_learned.py checks --workers 0 and 2 train the same weights
         stats = ppo_update(self.agent, self.opt, ro, cfg, self.gen, self.extensions)
-        torch.set_num_threads(1)
         t2 = time.time()
         self.update_i += 1
         self.timesteps += cfg.num_envs * cfg.n_steps

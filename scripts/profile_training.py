@@ -132,6 +132,12 @@ def kernel_rows(variant: str, recipe: str, repeats: int) -> list[dict]:
         exts = make_extensions(cfg)
         agent = build_agent(cfg, exts)
         if compiled:  # every network (each an nn.Sequential) compiled by Inductor, forward and backward
+            import torch._dynamo as dynamo
+
+            # the networks share nn.Sequential.forward, whose compiled versions dynamo caches together (8 by
+            # default; past that it would run them eagerly)
+            dynamo.config.cache_size_limit = 64
+            dynamo.config.accumulated_cache_size_limit = 512
             for parent in list(agent.modules()):
                 for name, child in list(parent.named_children()):
                     if isinstance(child, torch.nn.Sequential):

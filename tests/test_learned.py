@@ -337,6 +337,25 @@ def test_ppo_update_equals_the_plain_minibatch_loop_bit_for_bit(variant, recipe)
         assert all(torch.equal(s1[k], s2[k]) for k in s1)
 
 
+@pytest.mark.sim
+def test_workers_change_no_number(tmp_path):
+    """--workers 0 and --workers 2 train the same weights: the envs give the same numbers in either process
+    (tests/test_vector.py) and the update runs on one thread either way."""
+    import hashlib
+
+    digests = []
+    for workers in (0, 2):
+        cfg = table_defaults("AntBulletEnv-v0", "cvae", recipe="clock-gain4", timesteps=512, num_envs=4, n_steps=64,
+                             minibatches=2, epochs=2, workers=workers)
+        train(cfg, str(tmp_path / f"w{workers}"), progress=False)
+        ck = torch.load(tmp_path / f"w{workers}" / "checkpoint.pt", weights_only=True)
+        h = hashlib.sha256()
+        for _, v in sorted(ck["model"].items()):
+            h.update(v.numpy().tobytes())
+        digests.append(h.hexdigest())
+    assert digests[0] == digests[1]
+
+
 def test_observation_and_reward_normalizers_match_numpy_over_the_same_batches():
     from learned.normalize import Normalizer
 
