@@ -150,20 +150,18 @@ class LocalExecutor(_RetryingExecutor):
             self._pool = None
 
 
-# the reaper: waits until its parent (the driver) is gone, then ends the given processes and every descendant it
-# saw them start, each only if it is still the process it was (same /proc/<pid>/comm; elsewhere: the pids given)
-_REAPER = r"""
-import os, signal, sys, time
-parent, pids = int(sys.argv[1]), [int(p) for p in sys.argv[2:]]
-proc = os.path.isdir("/proc")
-def comm(pid):
+def process_name(pid: int) -> str | None:
+    """The process's name (``/proc/<pid>/comm``), ``None`` when it is gone or there is no /proc."""
     try:
         with open(f"/proc/{pid}/comm") as f:
             return f.read()
     except OSError:
         return None
-def descendants(ps):
-    tree, grew = set(ps), bool(proc)
+
+
+def process_tree(pids) -> set[int]:
+    """``pids`` and every process descended from them (Linux: /proc; elsewhere ``pids`` alone)."""
+    tree, grew = set(pids), os.path.isdir("/proc")
     while grew:
         grew = False
         for d in filter(str.isdigit, os.listdir("/proc")):
@@ -176,24 +174,30 @@ def descendants(ps):
                 tree.add(int(d))
                 grew = True
     return tree
-# the tree is taken again every second while the parent lives: Ray's agents are the raylet's children, and
-# orphaned once it ends
-known = {}
-while os.getppid() == parent:
-    for p in descendants(pids) - set(known):
-        known[p] = comm(p)
-    time.sleep(1.0)
-for p in pids:
-    known.setdefault(p, comm(p))
-for sig in (signal.SIGTERM, signal.SIGKILL):
-    for p, name in known.items():
-        if not proc or (name is not None and comm(p) == name):
-            try:
-                os.kill(p, sig)
-            except OSError:
-                pass
-    time.sleep(2)
-"""
+
+
+def _reap(parent: int, pids: list[int]) -> None:
+    """The reaper's body (:func:`start_ray_reaper`): while ``parent`` lives, note every process of ``pids``' trees
+    once a second (Ray's agents are the raylet's children, orphaned once it ends); when it is gone, end each that is
+    still the process it was (the same name; without /proc, the pids given)."""
+    import time
+
+    known: dict[int, str | None] = {}
+    while os.getppid() == parent:
+        for p in process_tree(pids) - set(known):
+            known[p] = process_name(p)
+        time.sleep(1.0)
+    for p in pids:
+        known.setdefault(p, process_name(p))
+    proc = os.path.isdir("/proc")
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        for p, name in known.items():
+            if not proc or (name is not None and process_name(p) == name):
+                try:
+                    os.kill(p, sig)
+                except OSError:
+                    pass
+        time.sleep(2)
 
 
 def start_ray_reaper() -> subprocess.Popen | None:
@@ -209,7 +213,8 @@ def start_ray_reaper() -> subprocess.Popen | None:
         return None
     if not pids:
         return None
-    return subprocess.Popen([sys.executable, "-c", _REAPER, str(os.getpid()), *map(str, pids)],
+    code = "import sys; from cpgbench.executor import _reap; _reap(int(sys.argv[1]), list(map(int, sys.argv[2:])))"
+    return subprocess.Popen([sys.executable, "-c", code, str(os.getpid()), *map(str, pids)],
                             stdin=subprocess.DEVNULL, start_new_session=True)
 
 

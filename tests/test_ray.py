@@ -1,12 +1,10 @@
-import os
-
 import pytest
 
 ray = pytest.importorskip("ray")
 
 from cpgbench.controllers import SinusoidConfig, SinusoidController  # noqa: E402
 from cpgbench.evaluator import evaluate  # noqa: E402
-from cpgbench.executor import make_executor  # noqa: E402
+from cpgbench.executor import make_executor, process_tree  # noqa: E402
 
 
 @pytest.mark.ray
@@ -89,7 +87,7 @@ def test_a_killed_driver_leaves_no_ray_process_behind(tmp_path):
                               text=True, cwd=root)
     pids = json.loads(driver.stdout.readline())
     time.sleep(3)  # the reaper takes the process tree every second
-    pids = sorted(set(pids) | _descendants(driver.pid))  # with the raylet's workers and agents
+    pids = sorted(set(pids) | process_tree([driver.pid]) - {driver.pid})  # with the raylet's workers, agents
     assert len(pids) > 5 and all(_alive(p) for p in pids)
     driver.send_signal(signal.SIGKILL)
     driver.wait()
@@ -106,19 +104,3 @@ def _alive(pid: int) -> bool:
     except OSError:
         return False
 
-
-def _descendants(pid: int) -> set[int]:
-    tree, grew = {pid}, True
-    while grew:
-        grew = False
-        for d in filter(str.isdigit, os.listdir("/proc")):
-            try:
-                with open(f"/proc/{d}/stat") as f:
-                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
-            except (OSError, ValueError, IndexError):
-                continue
-            if ppid in tree and int(d) not in tree:
-                tree.add(int(d))
-                grew = True
-    tree.discard(pid)
-    return tree
