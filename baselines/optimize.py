@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import csv
 import os
-import shutil
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -47,6 +46,7 @@ from cpgbench.evaluator import EpisodeTask, run_episode
 from cpgbench.executor import make_executor
 from cpgbench.io import (
     LOCK_NAME,
+    atomic_copy,
     atomic_path,
     atomic_savez,
     atomic_write_json,
@@ -322,8 +322,7 @@ def _optimize(cfg: OptimizeConfig, out: str, workers: int, executor_kind: str, r
                          "gen_best": float(F.max()), "gen_mean": float(F.mean()), "sigma": float(es.sigma),
                          "wall_s": round(time.time() - t_start, 2)})
             if os.path.exists(state_path) and not fell_back:  # the last good state, to fall back on should the
-                with atomic_path(prev_path) as tmp:  # new one be damaged (not a damaged one resumed over)
-                    shutil.copyfile(state_path, tmp)
+                atomic_copy(state_path, prev_path)  # new one be damaged (not a damaged one resumed over)
             fell_back = False
             _write_history(os.path.join(out, "history.csv"), rows)  # the state, renamed last, commits the step
             atomic_savez(state_path, X=np.array(X_all), F=np.array(F_all), P=np.array(P_all))

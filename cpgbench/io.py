@@ -10,6 +10,7 @@ import json
 import os
 import platform
 import shlex
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -92,6 +93,12 @@ def read_json(path: str, not_found: str, malformed: str) -> Any:
 
 def atomic_write_json(path: str, data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, default=_jsonable, allow_nan=True) + "\n")
+
+
+def atomic_copy(src: str, dst: str) -> None:
+    """A copy of ``src`` at ``dst``, written like every other file (:func:`atomic_path`)."""
+    with atomic_path(dst) as tmp:
+        shutil.copyfile(src, tmp)
 
 
 def atomic_savez(path: str, **arrays) -> None:

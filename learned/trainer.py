@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import csv
 import os
-import shutil
 import sys
 import time
 
@@ -33,7 +32,7 @@ from tqdm import tqdm
 from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError
 from cpgbench.evaluator import read_csv
-from cpgbench.io import LOCK_NAME, atomic_path, check_writable_folder, git_commit, provenance, run_lock
+from cpgbench.io import LOCK_NAME, atomic_copy, atomic_path, check_writable_folder, git_commit, provenance, run_lock
 from cpgbench.robots import CONTROL_DT
 from cpgbench.vector import BatchVectorEnv, EnvWorkerDied
 from learned import extensions
@@ -402,8 +401,7 @@ class Trainer:
                           env_steps_per_s=round(self.timesteps / max(self.wall, 1e-9), 1),
                           git_commit=self.code_commit, git_commits=self.commits)
         if os.path.exists(self.ckpt_path):  # the last good one, to fall back on should the new one be damaged
-            with atomic_path(os.path.join(self.out, PREV_CHECKPOINT)) as tmp:
-                shutil.copyfile(self.ckpt_path, tmp)
+            atomic_copy(self.ckpt_path, os.path.join(self.out, PREV_CHECKPOINT))
         self._write_log()  # first: the checkpoint, renamed last, commits the step (a resume drops later rows)
         save_checkpoint(self.ckpt_path, {
             "model": self.agent.state_dict(), "optimizer": self.opt.state_dict(), "normalizer": self.norm.state(),
@@ -417,8 +415,7 @@ class Trainer:
         choosing a checkpoint afterwards (``scripts/select_checkpoint.py``); returns its path."""
         path = os.path.join(self.out, "checkpoints", f"step-{self.timesteps:09d}.pt")
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        with atomic_path(path) as tmp:
-            shutil.copyfile(self.ckpt_path, tmp)
+        atomic_copy(self.ckpt_path, path)
         return path
 
     def _write_log(self) -> None:
