@@ -654,12 +654,42 @@ def _head(entries: dict[str, dict], data: dict) -> list[str]:
             f"same evaluator on {grid}.", "", "How to read the numbers:", "", *TERMS, ""]
 
 
-def build_report(entries: dict[str, dict], out: str, redrawn: Collection[str] = ()) -> dict:
+def library_versions() -> dict[str, str]:
+    """The versions of the libraries an episode's numbers depend on (a learned policy's episode is reproducible
+    on the same machine and library build, not bit for bit across them: docs/design.md#reproducibility)."""
+    from importlib import metadata
+
+    out = {}
+    for lib in ("torch", "numpy", "pybullet", "gymnasium"):
+        try:
+            out[lib] = metadata.version(lib)
+        except metadata.PackageNotFoundError:
+            out[lib] = "not installed"
+    return out
+
+
+def _provenance_line(prov: dict | None) -> list[str]:
+    if not isinstance(prov, dict) or not prov.get("command"):
+        return []
+    libs = ", ".join(f"{k} {v}" for k, v in sorted((prov.get("libraries") or {}).items()))
+    where = ", ".join(x for x in (prov.get("machine"), f"Python {prov['python']}" if prov.get("python") else "",
+                                  libs) if x)
+    return [f"Simulated by `{prov['command']}` at commit {str(prov.get('git_commit', 'unknown'))[:7]} "
+            f"({where}; {prov.get('date', 'date unknown')}). A learned policy's episode is reproducible on the same "
+            "machine and library build; on another its numbers can differ (the simulation is chaotic, and "
+            "floating-point sums differ between builds), a CPG's do not "
+            "([docs/design.md](../../docs/design.md#reproducibility)).", ""]
+
+
+def build_report(entries: dict[str, dict], out: str, redrawn: Collection[str] = (),
+                 provenance: dict | None = None) -> dict:
     """``entries``: name -> {"describe": ..., "records": [...], "trained": [...], "control": ...}; writes
     ``out/report.md``, ``out/report.json`` and the figures, and returns what report.json holds.  ``redrawn``: the
     gait diagram files whose episodes a rebuild ran again (:func:`redraw_gait_traces`), drawn now or kept;
     report.json lists them as ``gaits_redrawn`` (absent when none), so that a later rebuild that keeps them says
-    so too."""
+    so too.  ``provenance``: the command, commit, machine and library versions that simulated the episodes
+    (:func:`cpgbench.io.provenance` with ``libraries``), stored in report.json and named under the title; a
+    rebuild keeps the stored one."""
     if not entries:
         raise CpgbenchError("the report needs at least one controller")
     for n, e in entries.items():
@@ -667,13 +697,15 @@ def build_report(entries: dict[str, dict], out: str, redrawn: Collection[str] = 
             raise CpgbenchError(f"{n}: no evaluation records")
     os.makedirs(out, exist_ok=True)
     data = {"controllers": {}}
+    if provenance:
+        data["provenance"] = provenance
     for name, e in entries.items():
         eff = [r["mean_power"] / r["progress_return"] for r in e["records"] if r["progress_return"] > 0]
         data["controllers"][name] = {
             "describe": e["describe"], "control": e["control"], "trained": [float(w) for w in e.get("trained", ())],
             "budget": budget(e["records"]), "table": _table(e["records"]),
             "tracking": tracking(e["records"], e.get("trained", ())), "power_per_progress": mean_ci(eff)}
-    md = _head(entries, data) + _summary(entries, data)
+    md = _head(entries, data) + _provenance_line(provenance) + _summary(entries, data)
     for name, e in entries.items():
         md += _section(name, e, data["controllers"][name])
     claims_md, data["claims"] = _claims(entries, data)
@@ -797,4 +829,4 @@ def rebuild_report(out: str, load: Callable[[str, dict], object] | None = None, 
     redrawn = _stored_redrawn(path, old)
     if load is not None:
         redrawn = redraw_gait_traces(entries, load, out, executor, progress)
-    return build_report(entries, out, redrawn)
+    return build_report(entries, out, redrawn, provenance=old.get("provenance"))

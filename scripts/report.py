@@ -82,8 +82,8 @@ def rebuild(a: argparse.Namespace) -> None:
 def main(argv: list[str] | None = None) -> None:
     from cpgbench.evaluator import evaluate, write_csv
     from cpgbench.executor import make_executor
-    from cpgbench.io import repo_relative
-    from cpgbench.report import build_report
+    from cpgbench.io import provenance, repo_relative
+    from cpgbench.report import build_report, library_versions
 
     a = make_parser().parse_args(argv)
     if a.redraw_gaits and not a.rebuild:
@@ -128,7 +128,8 @@ def main(argv: list[str] | None = None) -> None:
                 describe["file"] = repo_relative(describe["file"])
             entries[c.name] = {"describe": describe, "records": recs, "trained": trained, "control": c.control}
             write_csv(recs, os.path.join(a.out, f"eval_{c.name}.csv"))
-    build_report(entries, a.out)
+    build_report(entries, a.out, provenance=provenance(libraries=library_versions(), executor=a.executor,
+                                                       workers=a.workers))
     videos = record_videos(ctrls, a, a.out)
     print(open(os.path.join(a.out, "report.md")).read())
     for v in videos:

@@ -296,3 +296,24 @@ def test_rebuild_with_redraw_gaits_runs_the_diagrams_episodes_again_and_checks_t
     assert all((d / f).read_bytes() == drawn[f] for f in gaits if f != "gait_ant-mlp_omega10.png")
     p = run_script("report.py", "--redraw-gaits", "--out", d)
     assert p.returncode == 2 and "--redraw-gaits goes with --rebuild" in p.stderr
+
+
+def test_the_report_names_what_simulated_it_and_a_rebuild_keeps_it(tmp_path):
+    from cpgbench.report import library_versions
+
+    prov = {"command": "python scripts/report.py --cpgs a.json --out r", "git_commit": "0123456789abcdef",
+            "machine": "x86_64 2 cpus", "python": "3.11.7", "date": "2026-01-01T00:00:00+0000",
+            "libraries": library_versions()}
+    assert set(prov["libraries"]) == {"torch", "numpy", "pybullet", "gymnasium"}
+    assert prov["libraries"]["numpy"] == np.__version__
+    entries = synthetic_entries()
+    build_report(entries, str(tmp_path), provenance=prov)
+    _store(tmp_path, entries)
+    head = (tmp_path / "report.md").read_text().split("## Summary")[0]
+    assert "`python scripts/report.py --cpgs a.json --out r` at commit 0123456" in head
+    assert f"numpy {np.__version__}" in head and "x86_64 2 cpus" in head
+    rebuild_report(str(tmp_path))
+    assert json.loads((tmp_path / "report.json").read_text())["provenance"] == prov
+    assert (tmp_path / "report.md").read_text().split("## Summary")[0] == head
+    build_report(entries, str(tmp_path))  # none given (an older report.json): no line, nothing invented
+    assert "Simulated by" not in (tmp_path / "report.md").read_text()
