@@ -317,3 +317,19 @@ def test_the_report_names_what_simulated_it_and_a_rebuild_keeps_it(tmp_path):
     assert (tmp_path / "report.md").read_text().split("## Summary")[0] == head
     build_report(entries, str(tmp_path))  # none given (an older report.json): no line, nothing invented
     assert "Simulated by" not in (tmp_path / "report.md").read_text()
+
+
+def test_the_zoo_claims_quote_the_stored_report():
+    """zoo/README.md's power-efficiency row quotes the report's numbers: regenerating the report changes them,
+    and this fails until the row is updated."""
+    data = json.loads(open(os.path.join(ZOO_REPORT, "report.json")).read())
+    eff = {c["cpg"]: c for c in data["claims"]
+           if c["learned"] == "ant-cvae4-clock" and "power_per_progress" in c}
+    learned = [fmt_num(eff["cpg-thesis"][k][0]) for k in ("power_per_progress", "cost_of_transport")]
+    assert learned == [fmt_num(eff["cpg-angular"][k][0]) for k in ("power_per_progress", "cost_of_transport")]
+    faithful, angular = ([fmt_num(eff[n][k][1]) for k in ("power_per_progress", "cost_of_transport")]
+                         for n in ("cpg-thesis", "cpg-angular"))
+    row = next(line for line in open(os.path.join(ROOT, "zoo", "README.md"))
+               if line.startswith("| The learned policy is more power-efficient"))
+    assert (f"{learned[0]} W per unit and CoT {learned[1]}, against {faithful[0]} and {faithful[1]} for the "
+            f"faithful CPG and {angular[0]} and {angular[1]} for the angular one") in row
