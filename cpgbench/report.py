@@ -540,11 +540,14 @@ def _fig_power(entries, colors, title: str, path: str, b: dict) -> None:
 
 def limb_labels(env_id: str, names: Sequence[str]) -> list[str]:
     """Limb names for a gait diagram: on the Ant each foot with the leg it is on (its stock link names do not
-    say where it is: ``front_right_foot`` is on the left hind leg, see :mod:`cpgbench.robots`)."""
-    from cpgbench.robots import ANT, ANT_LEG_POSITIONS
+    say where it is: ``front_right_foot`` is on the left hind leg, see :mod:`cpgbench.robots`); on the
+    HalfCheetah its front and back foot spelled out."""
+    from cpgbench.robots import ANT, ANT_LEG_POSITIONS, HALF_CHEETAH
 
     if env_id == ANT.env_id and tuple(names) == ANT.limb_names:
         return [f"{pos} leg ({n})" for pos, n in zip(ANT_LEG_POSITIONS, names)]
+    if env_id == HALF_CHEETAH.env_id and tuple(names) == HALF_CHEETAH.limb_names:
+        return [f"{'front' if n.startswith('f') else 'back'} foot ({n})" for n in names]
     return list(names)
 
 

@@ -333,3 +333,13 @@ def test_the_zoo_claims_quote_the_stored_report():
                if line.startswith("| The learned policy is more power-efficient"))
     assert (f"{learned[0]} W per unit and CoT {learned[1]}, against {faithful[0]} and {faithful[1]} for the "
             f"faithful CPG and {angular[0]} and {angular[1]} for the angular one") in row
+
+
+def test_gait_diagram_limbs_say_where_each_foot_is():
+    from cpgbench.robots import ANT, HALF_CHEETAH
+
+    ant = report.limb_labels(ANT.env_id, ANT.limb_names)
+    assert ant[ANT.limb_names.index("front_right_foot")].startswith("LH leg")  # the stock name misleads
+    assert report.limb_labels(HALF_CHEETAH.env_id, HALF_CHEETAH.limb_names) == ["front foot (ffoot)",
+                                                                               "back foot (bfoot)"]
+    assert report.limb_labels("Other-v0", ["a", "b"]) == ["a", "b"]
