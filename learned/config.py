@@ -32,7 +32,7 @@ class Preset:
     keep_checkpoints: int = 0  # train_learned.py keeps every Nth checkpoint (--keep-every N * --checkpoint-every)
 
 
-# "clock-fixed", the scripts' default procedure: the clock recipe for 2e6 steps with the intrinsic term ramped in
+# "clock-fixed" (the scripts' default before "clock-gain4"): the clock recipe for 2e6 steps with the intrinsic term ramped in
 # over 15-45 % of the run (0.3M-0.9M steps), the CVAE policy's encoding conditioned on the top trained omega
 # (policy_omega_fixed), and every third checkpoint kept for scripts/select_checkpoint.py.  "clock-gain": the same
 # with the clock-decoding term (learned/extensions/clock_decode.py) at coefficient 1.  "clock-gain4", the scripts'

@@ -102,6 +102,8 @@ def main(argv: list[str] | None = None) -> None:
     ctrls = [load_controller("cpg", p) for p in a.cpgs] + [
         load_controller("learned", p, name=os.path.basename(os.path.dirname(os.path.abspath(p))))
         for p in a.checkpoints]
+    # taken before anything is written: the report's own files in a tracked --out would mark the commit dirty
+    prov = provenance(libraries=library_versions(), executor=a.executor, workers=a.workers)
     names = {}
     for c in ctrls:
         base, k = c.name, 2
@@ -128,8 +130,7 @@ def main(argv: list[str] | None = None) -> None:
                 describe["file"] = repo_relative(describe["file"])
             entries[c.name] = {"describe": describe, "records": recs, "trained": trained, "control": c.control}
             write_csv(recs, os.path.join(a.out, f"eval_{c.name}.csv"))
-    build_report(entries, a.out, provenance=provenance(libraries=library_versions(), executor=a.executor,
-                                                       workers=a.workers))
+    build_report(entries, a.out, provenance=prov)
     videos = record_videos(ctrls, a, a.out)
     print(open(os.path.join(a.out, "report.md")).read())
     for v in videos:

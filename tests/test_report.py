@@ -20,6 +20,7 @@ from cpgbench.report import build_report, fmt_ci, fmt_num, fmt_pct, rebuild_repo
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
 ZOO_REPORT = os.path.join(ROOT, "zoo", "report")
+ZOO_REPORTS = [os.path.join(ROOT, "zoo", d) for d in ("report", "report-halfcheetah")]  # one per robot
 DELIMITER = re.compile(r"\|(\s*:?-+:?\s*\|)+")
 
 
@@ -200,22 +201,28 @@ def test_rebuild_from_stored_csvs_gives_the_same_tables(synthetic, tmp_path):
     assert "gait_cpg-thesis_omega10.png" in after and "rebuilding from the stored CSVs does not redraw" in after
 
 
-def test_rebuild_of_the_stored_zoo_report_is_byte_identical_twice(tmp_path):
+@pytest.mark.parametrize("stored", ZOO_REPORTS, ids=os.path.basename)
+def test_rebuild_of_the_stored_zoo_report_is_byte_identical_twice(tmp_path, stored):
     d = tmp_path / "zoo-report"
-    shutil.copytree(ZOO_REPORT, d)
+    shutil.copytree(stored, d)
     rebuild_report(str(d))
     first = (d / "report.md").read_bytes()
     data = json.loads((d / "report.json").read_text())
     rebuild_report(str(d))
     assert (d / "report.md").read_bytes() == first
-    with open(os.path.join(ZOO_REPORT, "report.md"), "rb") as f:
-        assert f.read() == first, "zoo/report is stale: python scripts/report.py --rebuild --out zoo/report"
+    rel = os.path.relpath(stored, ROOT)
+    with open(os.path.join(stored, "report.md"), "rb") as f:
+        assert f.read() == first, f"{rel} is stale: python scripts/report.py --rebuild --out {rel}"
     assert sorted(data["controllers"]) == sorted(f[5:-4] for f in os.listdir(d) if f.startswith("eval_"))
     assert all(os.path.exists(d / f) for f in data["figures"])
+    prov = data["provenance"]  # what simulated it, rerunnable into the same folder
+    assert prov["command"].startswith("python scripts/report.py ") and prov["command"].endswith(f"--out {rel}")
+    assert set(prov["libraries"]) >= {"torch", "pybullet"} and re.fullmatch(r"[0-9a-f]{40}", prov["git_commit"])
 
 
-def test_every_table_of_the_stored_zoo_report_renders():
-    with open(os.path.join(ZOO_REPORT, "report.md")) as f:
+@pytest.mark.parametrize("stored", ZOO_REPORTS, ids=os.path.basename)
+def test_every_table_of_the_stored_zoo_report_renders(stored):
+    with open(os.path.join(stored, "report.md")) as f:
         text = f.read()
     found = tables(text)
     assert len(found) >= 9
