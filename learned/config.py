@@ -32,12 +32,12 @@ class Preset:
     keep_checkpoints: int = 0  # train_learned.py keeps every Nth checkpoint (--keep-every N * --checkpoint-every)
 
 
-# "clock-fixed" (the scripts' default before "clock-gain4"): the clock recipe for 2e6 steps with the intrinsic term ramped in
-# over 15-45 % of the run (0.3M-0.9M steps), the CVAE policy's encoding conditioned on the top trained omega
-# (policy_omega_fixed), and every third checkpoint kept for scripts/select_checkpoint.py.  "clock-gain": the same
-# with the clock-decoding term (learned/extensions/clock_decode.py) at coefficient 1.  "clock-gain4", the scripts'
-# default: clock-gain over the thesis's 4-value p(omega) = {10, 15, 20, 25}, the best measured pass rate
-# (docs/recipes.md); the thesis's 2-value setting is `--omegas 10 25` away.
+# "clock-fixed" (the scripts' default before "clock-gain4"): the clock recipe for 2e6 steps with the intrinsic
+# term ramped in over 15-45 % of the run (0.3M-0.9M steps), the CVAE policy's encoding conditioned on the top
+# trained omega (policy_omega_fixed), and every third checkpoint kept for scripts/select_checkpoint.py.
+# "clock-gain": the same with the clock-decoding term (learned/extensions/clock_decode.py) at coefficient 1.
+# "clock-gain4", the scripts' default: clock-gain over the thesis's 4-value p(omega) = {10, 15, 20, 25}, the best
+# measured pass rate (docs/recipes.md); the thesis's 2-value setting is `--omegas 10 25` away.
 _CLOCK_FIXED = Preset("clock", (("timesteps", 2_000_000), ("warmup_start", 0.15), ("warmup_end", 0.45)),
                       fixed_top_omega=True, keep_checkpoints=3)
 _CLOCK_GAIN = replace(_CLOCK_FIXED, settings=_CLOCK_FIXED.settings + (("clock_decode", ClockDecodeConfig(coef=1.0)),))
