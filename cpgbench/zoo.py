@@ -3,8 +3,11 @@
 
 An entry is a folder ``zoo/<name>/`` with ``eval/eval.csv`` (``scripts/evaluate.py``'s records) and either a
 ``cpg.json`` (a CPG) or a ``config.json`` (a learned policy: its ``variant`` says the family).  "Best" is the
-entry with the highest worst-case progress: the minimum over the evaluated omegas of the mean progress over
-reset seeds.  Entries trained at a single omega are not families and are left out.
+entry with the highest worst-case progress (the minimum over the evaluated omegas of the mean progress over
+reset seeds) among those of its family whose gait follows omega (observed gait frequency monotonic in omega,
+slope >= 0.5 against the cycle frequency: a CPG or learned family that steps at one frequency whatever omega is
+not what the family is for), or among all when none does; plain PPO has no omega input and is ranked by
+progress alone.  Entries trained at a single omega are not families and are left out.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cpgbench.evaluator import read_csv
-from cpgbench.stats import mean_ci
+from cpgbench.stats import mean_ci, tracking
 
 ROBOTS = ("AntBulletEnv-v0", "HalfCheetahBulletEnv-v0")
 FAMILIES = ("CPG", "learned family", "plain PPO")
@@ -41,6 +44,7 @@ class Glance:
     episodes: int
     slope: float
     mean_abs_torque: float
+    modulates: bool = False  # observed gait frequency monotonic in omega with slope >= 0.5 vs the cycle frequency
 
 
 def _family(entry: str) -> tuple[str, dict] | None:
@@ -108,18 +112,24 @@ def glance(entry: str) -> Glance | None:
         what=_what(family, cfg), worst_omega=worst, worst_mean=means[worst][0], worst_ci=means[worst][1],
         n_seeds=len(by[worst]), mean_progress=float(np.mean([m for m, _ in means.values()])),
         falls=sum(bool(r["fell"]) for r in recs), episodes=len(recs), slope=_slope(recs),
-        mean_abs_torque=float(np.mean([float(r["mean_abs_torque"]) for r in recs])))
+        mean_abs_torque=float(np.mean([float(r["mean_abs_torque"]) for r in recs])),
+        modulates=family != "plain PPO" and _modulates(recs))
+
+
+def _modulates(records: Sequence[dict]) -> bool:
+    t = tracking([{k: float(r[k]) for k in ("omega", "observed_omega", "cycle_omega")} for r in records])
+    return bool(t["monotonic"]) and np.isfinite(t["slope_vs_cycle"]) and t["slope_vs_cycle"] >= 0.5
 
 
 def best_entries(zoo: str) -> dict[tuple[str, str], Glance]:
-    """(robot, family) -> the entry with the highest worst-case progress."""
+    """(robot, family) -> the entry with the highest worst-case progress, those whose gait follows omega first."""
     best: dict[tuple[str, str], Glance] = {}
     for name in sorted(os.listdir(zoo)):
         g = glance(os.path.join(zoo, name))
         if g is None:
             continue
         key = (g.env_id, g.family)
-        if key not in best or g.worst_mean > best[key].worst_mean:
+        if key not in best or (g.modulates, g.worst_mean) > (best[key].modulates, best[key].worst_mean):
             best[key] = g
     return best
 
