@@ -340,6 +340,11 @@ def test_the_zoo_claims_quote_the_stored_report():
                if line.startswith("| The learned policy is more power-efficient"))
     assert (f"{learned[0]} W per unit and CoT {learned[1]}, against {faithful[0]} and {faithful[1]} for the "
             f"faithful CPG and {angular[0]} and {angular[1]} for the angular one") in row
+    hc = json.loads(open(os.path.join(ROOT, "zoo", "report-halfcheetah", "report.json")).read())
+    c = next(c for c in hc["claims"] if c["learned"] == "hc-cvae-default" and "power_per_progress" in c)
+    (lp, cp), (lc, cc) = ([fmt_num(v) for v in c[k]] for k in ("power_per_progress", "cost_of_transport"))
+    assert f"[hc-cvae-default](hc-cvae-default/) {lp} W per unit and CoT {lc} against {cp} and {cc} for the bound" in row
+    assert c["verdict"] == "supported" and "HalfCheetah: supported for the default procedure's CVAE" in row
 
 
 def test_gait_diagram_limbs_say_where_each_foot_is():
