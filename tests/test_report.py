@@ -343,7 +343,8 @@ def test_the_zoo_claims_quote_the_stored_report():
     hc = json.loads(open(os.path.join(ROOT, "zoo", "report-halfcheetah", "report.json")).read())
     c = next(c for c in hc["claims"] if c["learned"] == "hc-cvae-default" and "power_per_progress" in c)
     (lp, cp), (lc, cc) = ([fmt_num(v) for v in c[k]] for k in ("power_per_progress", "cost_of_transport"))
-    assert f"[hc-cvae-default](hc-cvae-default/) {lp} W per unit and CoT {lc} against {cp} and {cc} for the bound" in row
+    want = f"[hc-cvae-default](hc-cvae-default/) {lp} W per unit and CoT {lc} against {cp} and {cc} for the bound"
+    assert want in row
     assert c["verdict"] == "supported" and "HalfCheetah: supported for the default procedure's CVAE" in row
 
 
