@@ -192,6 +192,16 @@ def conditioning_swap(ctrl, omegas, seeds=(0, 1), steps: int = 1000, executor=No
     return rows
 
 
+def trained_at(ctrl, omegas) -> list[float]:
+    """The omegas a policy trained at, for its bars: its discrete p(omega)'s values, or, for a continuous
+    p(omega), those of ``omegas`` inside its range (every omega there is a trained one: without them the rotation
+    bar would have no omega to be judged at, and no continuous run could pass)."""
+    trained = [float(w) for w in getattr(ctrl, "trained_omegas", ())]
+    if trained or getattr(getattr(ctrl, "cfg", None), "omega_range", None) is None:
+        return trained
+    return sorted(float(w) for w in set(float(x) for x in omegas) if ctrl.in_training_range(w))
+
+
 def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int = 1000, executor=None,
               progress=None, first_seed: int = 0) -> dict:
     """Evaluate ``ctrl`` over ``omegas`` x reset seeds ``first_seed .. first_seed + seeds - 1`` and score it;
@@ -213,11 +223,11 @@ def check_run(ctrl, omegas, seeds, criteria: Criteria = Criteria(), steps: int =
                      "path_length": mean["path_length"][w][0],
                      "abs_net_turn": float(np.mean([abs(r["net_turn"]) for r in recs if r["omega"] == w]))}
                  for w in grid}
-    trained = list(getattr(ctrl, "trained_omegas", ()))
+    trained = trained_at(ctrl, grid)
     trk = tracking(recs, trained)
     rot = {}
     if ctrl.agent.rep is not None:
-        for w in trained:
+        for w in trained_at(ctrl, criteria.walk_omegas):
             e = encoded_rotation(ctrl, w, steps=min(steps, 500))
             e.pop("states")
             rot[w] = e

@@ -200,3 +200,20 @@ def test_check_run_evaluates_the_reset_seeds_from_first_seed(monkeypatch):
     assert seen["seeds"] == [0, 1, 2]
     with pytest.raises(ValueError, match="first_seed"):
         analysis.check_run(None, [12.5], 2, first_seed=-1)
+
+
+def test_a_continuous_p_omega_is_judged_at_the_omegas_of_its_range():
+    """The rotation and tracking bars are judged at the trained omegas: a discrete p(omega)'s values, every
+    checked omega inside a continuous p(omega)'s range (none would leave the rotation bar unjudgeable)."""
+    import os
+
+    from learned.analysis import trained_at
+    from learned.policy import LearnedController
+
+    zoo = os.path.join(os.path.dirname(__file__), "..", "zoo")
+    grid = [10.0, 12.5, 15.0, 20.0, 25.0, 30.0]
+    cont = LearnedController(os.path.join(zoo, "ant-cvaec-clock", "checkpoint.pt"))
+    assert cont.trained_omegas == () and trained_at(cont, grid) == [10.0, 12.5, 15.0, 20.0, 25.0]
+    disc = LearnedController(os.path.join(zoo, "ant-cvae4-clock", "checkpoint.pt"))
+    assert trained_at(disc, grid) == [10.0, 15.0, 20.0, 25.0]
+    assert trained_at(LearnedController(os.path.join(zoo, "ant-mlp", "checkpoint.pt")), grid) == []
