@@ -671,7 +671,18 @@ def library_versions() -> dict[str, str]:
     return out
 
 
-def _provenance_line(prov: dict | None) -> list[str]:
+def _design_link(out: str) -> str:
+    """docs/design.md's reproducibility section, linked relative to ``out`` when ``out`` lies in this repository."""
+    from cpgbench.io import ROOT
+
+    root, where = os.path.realpath(ROOT), os.path.realpath(out)
+    if os.path.commonpath([root, where]) != root:
+        return "cpgbench's docs/design.md, Reproducibility"
+    rel = os.path.relpath(os.path.join(root, "docs", "design.md"), where).replace(os.sep, "/")
+    return f"[docs/design.md]({rel}#reproducibility)"
+
+
+def _provenance_line(prov: dict | None, out: str) -> list[str]:
     if not isinstance(prov, dict) or not prov.get("command"):
         return []
     libs = ", ".join(f"{k} {v}" for k, v in sorted((prov.get("libraries") or {}).items()))
@@ -681,7 +692,7 @@ def _provenance_line(prov: dict | None) -> list[str]:
             f"({where}; {prov.get('date', 'date unknown')}). A learned policy's episode is reproducible on the same "
             "machine and library build; on another its numbers can differ (the simulation is chaotic, and "
             "floating-point sums differ between builds), a CPG's do not "
-            "([docs/design.md](../../docs/design.md#reproducibility)).", ""]
+            f"({_design_link(out)}).", ""]
 
 
 def build_report(entries: dict[str, dict], out: str, redrawn: Collection[str] = (),
@@ -708,7 +719,7 @@ def build_report(entries: dict[str, dict], out: str, redrawn: Collection[str] = 
             "describe": e["describe"], "control": e["control"], "trained": [float(w) for w in e.get("trained", ())],
             "budget": budget(e["records"]), "table": _table(e["records"]),
             "tracking": tracking(e["records"], e.get("trained", ())), "power_per_progress": mean_ci(eff)}
-    md = _head(entries, data) + _provenance_line(provenance) + _summary(entries, data)
+    md = _head(entries, data) + _provenance_line(provenance, out) + _summary(entries, data)
     for name, e in entries.items():
         md += _section(name, e, data["controllers"][name])
     claims_md, data["claims"] = _claims(entries, data)

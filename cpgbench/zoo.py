@@ -42,7 +42,7 @@ class Glance:
     mean_progress: float
     falls: int
     episodes: int
-    slope: float
+    slope: float  # observed vs cycle gait frequency over the per-omega means (cpgbench.stats.tracking)
     mean_abs_torque: float
     modulates: bool = False  # observed gait frequency monotonic in omega with slope >= 0.5 vs the cycle frequency
 
@@ -85,15 +85,6 @@ def _what(family: str, cfg: dict) -> str:
     return f"{cfg['variant'].upper()}, p(omega) {p}, {cfg['timesteps'] / 1e6:.2g}M steps"
 
 
-def _slope(records: Sequence[dict]) -> float:
-    x = np.array([r["cycle_omega"] for r in records], dtype=float)
-    y = np.array([r["observed_omega"] for r in records], dtype=float)
-    ok = np.isfinite(x) & np.isfinite(y)
-    if ok.sum() < 2 or np.ptp(x[ok]) == 0:
-        return float("nan")
-    return float(np.polyfit(x[ok], y[ok], 1)[0])
-
-
 def glance(entry: str) -> Glance | None:
     """The headline numbers of one zoo entry, or None when it is not a family with an evaluation."""
     fam = _family(entry)
@@ -107,17 +98,23 @@ def glance(entry: str) -> Glance | None:
         by.setdefault(float(r["omega"]), []).append(float(r["progress_return"]) * 1000.0 / float(r["steps"]))
     means = {w: mean_ci(v) for w, v in by.items()}
     worst = min(means, key=lambda w: means[w][0])
+    t = _tracking(recs)
     return Glance(
         name=os.path.basename(os.path.normpath(entry)), env_id=str(recs[0]["env"]), family=family,
         what=_what(family, cfg), worst_omega=worst, worst_mean=means[worst][0], worst_ci=means[worst][1],
         n_seeds=len(by[worst]), mean_progress=float(np.mean([m for m, _ in means.values()])),
-        falls=sum(bool(r["fell"]) for r in recs), episodes=len(recs), slope=_slope(recs),
+        falls=sum(bool(r["fell"]) for r in recs), episodes=len(recs), slope=t["slope_vs_cycle"],
         mean_abs_torque=float(np.mean([float(r["mean_abs_torque"]) for r in recs])),
-        modulates=family != "plain PPO" and _modulates(recs))
+        modulates=family != "plain PPO" and _modulates(t))
 
 
-def _modulates(records: Sequence[dict]) -> bool:
-    t = tracking([{k: float(r[k]) for k in ("omega", "observed_omega", "cycle_omega")} for r in records])
+def _tracking(records: Sequence[dict]) -> dict:
+    """``cpgbench.stats.tracking`` of an entry's episodes: one slope, of the per-omega mean observed gait
+    frequency against the per-omega mean cycle frequency, for both the glance's column and its bar."""
+    return tracking([{k: float(r[k]) for k in ("omega", "observed_omega", "cycle_omega")} for r in records])
+
+
+def _modulates(t: dict) -> bool:
     return bool(t["monotonic"]) and np.isfinite(t["slope_vs_cycle"]) and t["slope_vs_cycle"] >= 0.5
 
 

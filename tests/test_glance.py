@@ -41,3 +41,16 @@ def test_without_a_following_entry_the_fastest_is_best(tmp_path):
     _entry(zoo, "not-monotonic", 1000.0, lambda w: {10.0: 9.0, 15.0: 14.0, 20.0: 13.0, 25.0: 23.0}[w])
     assert not glance(os.path.join(zoo, "not-monotonic")).modulates
     assert best_entries(zoo)[("HalfCheetahBulletEnv-v0", "learned family")].name == "fast"
+
+
+def test_the_slope_column_is_the_slope_the_bar_judges(tmp_path):
+    """One slope: observed against cycle gait frequency; a stride at 0.51 of the cycle passes the 0.5 bar,
+    one just below does not."""
+    zoo = str(tmp_path)
+    _entry(zoo, "tracks", 1200.0, lambda w: 0.92 * w)
+    _entry(zoo, "half", 1200.0, lambda w: 0.51 * 0.92 * w + 1.0)
+    _entry(zoo, "below", 1200.0, lambda w: 0.49 * 0.92 * w + 1.0)
+    assert abs(glance(os.path.join(zoo, "tracks")).slope - 1.0) < 1e-9
+    half, below = glance(os.path.join(zoo, "half")), glance(os.path.join(zoo, "below"))
+    assert abs(half.slope - 0.51) < 1e-9 and half.modulates
+    assert abs(below.slope - 0.49) < 1e-9 and not below.modulates

@@ -356,3 +356,17 @@ def test_gait_diagram_limbs_say_where_each_foot_is():
     assert report.limb_labels(HALF_CHEETAH.env_id, HALF_CHEETAH.limb_names) == ["front foot (ffoot)",
                                                                                "back foot (bfoot)"]
     assert report.limb_labels("Other-v0", ["a", "b"]) == ["a", "b"]
+
+
+@pytest.mark.parametrize("where", [("zoo", "report"), ("runs", "report"), ("runs", "studies", "report"), ("zoo",)])
+def test_the_provenance_line_links_design_md_from_wherever_the_report_lies(where):
+    from cpgbench.io import ROOT
+
+    out = os.path.join(ROOT, *where)
+    link = re.fullmatch(r"\[docs/design\.md\]\((.+)#reproducibility\)", report._design_link(out))
+    assert link, report._design_link(out)
+    assert os.path.isfile(os.path.normpath(os.path.join(out, link.group(1))))
+
+
+def test_a_report_outside_the_repository_names_design_md_without_a_dead_link(tmp_path):
+    assert "](" not in report._design_link(str(tmp_path)) and "design.md" in report._design_link(str(tmp_path))
