@@ -9,9 +9,31 @@ bar, means over the runs).
 
 from __future__ import annotations
 
+import hashlib
 import os
 
 import numpy as np
+
+# the modules whose code makes a check row's numbers and verdicts (besides the simulation itself)
+CHECKER_SOURCES = ("learned/analysis.py", "learned/checks.py", "cpgbench/stats.py")
+
+
+def checker_fingerprint() -> str:
+    """sha256 over :data:`CHECKER_SOURCES`: a cached check row is reused only under the code that made it."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    h = hashlib.sha256()
+    for rel in CHECKER_SOURCES:
+        with open(os.path.join(root, rel), "rb") as f:
+            h.update(rel.encode() + b"\0" + f.read())
+    return h.hexdigest()
+
+
+def file_sha256(path: str) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
 
 
 def fmt(x: float | None, spec: str = ".0f") -> str:

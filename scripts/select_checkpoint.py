@@ -22,13 +22,13 @@ from cpgbench_scripts._cli import CommandParser, HelpFormatter, add_episode_flag
 
 def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, ex, out: str) -> dict:
     """The check row of one checkpoint on reset seeds first_seed .. first_seed + seeds - 1, cached as
-    OUT/candidates/<label>.json (reused by --resume when it is of the same file, reset seeds, omegas, episode
-    length and criteria)."""
+    OUT/candidates/<label>.json (reused by --resume when it is of the same file, bytes included, reset seeds,
+    omegas, episode length and criteria, and was made by the same checking code)."""
     from dataclasses import asdict
 
     from cpgbench.io import atomic_write_json
     from learned.analysis import row_from_json
-    from learned.checks import check_row
+    from learned.checks import check_row, checker_fingerprint, file_sha256
 
     cache = os.path.join(out, "candidates", f"{label}.json")
     row = None
@@ -38,13 +38,16 @@ def _checked(ctrl, path: str, label: str, a, crit, first_seed: int, seeds: int, 
                 row = json.load(f)
         except (OSError, ValueError) as exc:  # a cache only: checked again, nothing is lost
             print(f"warning: {cache} is damaged ({type(exc).__name__}); checking {label} again", file=sys.stderr)
+    made = {"checkpoint_sha256": file_sha256(path), "checker": checker_fingerprint()}
     if isinstance(row, dict):
         want = json.loads(json.dumps([path, first_seed, seeds, list(a.omegas), a.steps, asdict(crit)]))  # as stored
         if [row.get(k) for k in ("checkpoint", "first_seed", "seeds", "omegas", "steps", "criteria")] == want:
-            print(f"{label}: reused {cache}")
-            return row_from_json(row)
+            if all(row.get(k) == v for k, v in made.items()):
+                print(f"{label}: reused {cache}")
+                return row_from_json(row)
+            print(f"{label}: {cache} was made from another checkpoint file or checking code; checking again")
     res = check_row(ctrl, path, label, a.omegas, seeds, crit, a.steps, ex, out, first_seed,
-                    {"first_seed": first_seed, "seeds": seeds, "omegas": list(a.omegas), "steps": a.steps})
+                    {"first_seed": first_seed, "seeds": seeds, "omegas": list(a.omegas), "steps": a.steps, **made})
     atomic_write_json(cache, res)
     return res
 

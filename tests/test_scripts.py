@@ -117,6 +117,12 @@ def test_select_checkpoint_checks_candidates_chooses_and_checks_the_choice_on_he
     assert held["label"] == "t-1.499M-ho"
     for f in ("selection.md", "selection.png", "check.json", "candidates/t-0.000M.json"):
         assert (tmp_path / f).exists()
+    # a cached row made by other checking code (here: a stored fingerprint that is not this code's) is checked again
+    stale = json.loads((tmp_path / "candidates" / "t-1.499M.json").read_text())
+    (tmp_path / "candidates" / "t-1.499M.json").write_text(json.dumps({**stale, "checker": "0" * 64}))
+    p = script(*args, "--resume", "--candidates-only")
+    assert "t-0.000M: reused" in p.stdout and "t-1.499M: reused" not in p.stdout and "checking again" in p.stdout
+    assert json.loads((tmp_path / "candidates" / "t-1.499M.json").read_text())["checker"] == stale["checker"]
 
 
 @pytest.mark.parametrize("args, message", [
