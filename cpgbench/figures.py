@@ -339,8 +339,9 @@ def single_omega_entry(entries: Sequence[dict], zoo: str, out: str) -> dict:
 
 
 def sensitivity_studies(zoo: str = ZOO) -> list[str]:
-    """Every gain study the zoo stores: ``zoo/gain-study/``, ``zoo/sensitivity/`` and ``zoo/<entry>/sensitivity/``."""
-    found = glob.glob(os.path.join(zoo, "gain-study", "sensitivity.csv"))
+    """Every gain study the zoo stores: ``zoo/gain-study*/`` (one per robot), ``zoo/sensitivity/`` and
+    ``zoo/<entry>/sensitivity/``."""
+    found = sorted(glob.glob(os.path.join(zoo, "gain-study*", "sensitivity.csv")))
     found += glob.glob(os.path.join(zoo, "sensitivity", "sensitivity.csv"))
     return found + sorted(glob.glob(os.path.join(zoo, "*", "sensitivity", "sensitivity.csv")))
 

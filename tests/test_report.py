@@ -370,3 +370,22 @@ def test_the_provenance_line_links_design_md_from_wherever_the_report_lies(where
 
 def test_a_report_outside_the_repository_names_design_md_without_a_dead_link(tmp_path):
     assert "](" not in report._design_link(str(tmp_path)) and "design.md" in report._design_link(str(tmp_path))
+
+
+def test_the_zoo_gain_study_claims_quote_the_stored_summary():
+    """zoo/README.md's HalfCheetah gain-study numbers are those of zoo/gain-study-halfcheetah/summary.json."""
+    with open(os.path.join(ROOT, "zoo", "gain-study-halfcheetah", "summary.json")) as f:
+        ctrls = json.load(f)["controllers"]
+    cpg, cvae = ctrls["cpg-halfcheetah-thesis"]["by_omega"], ctrls["cvae"]["by_omega"]
+    assert list(cpg) == list(cvae) == ["10.0", "15.0", "20.0", "25.0"]
+
+    def band(by, end):
+        return " / ".join(f"{by[w]['scales_keeping_80pct'][end]:.2g}x" for w in by)
+
+    weak = max(x for d in cvae.values() for k, x in d["relative_progress_by_scale"].items() if float(k) < 0.5)
+    text = open(os.path.join(ROOT, "zoo", "README.md")).read()
+    row = next(line for line in text.splitlines() if line.startswith("| The CPG's performance varies drastically"))
+    for where in (row, text):
+        assert f"from {band(cpg, 0)} up to {band(cpg, 1)}" in where
+        assert f"from 1x up to {band(cvae, 1)}" in where and f"at most {100 * weak:.0f} % at 0.46x and below" in where
+    assert all(d["scales_keeping_80pct"][0] == 1.0 for d in cvae.values())
