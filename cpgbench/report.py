@@ -671,18 +671,20 @@ def library_versions() -> dict[str, str]:
     return out
 
 
-def _design_link(out: str) -> str:
-    """docs/design.md's reproducibility section, linked relative to ``out`` when ``out`` lies in this repository."""
-    from cpgbench.io import ROOT
-
-    root, where = os.path.realpath(ROOT), os.path.realpath(out)
-    if os.path.commonpath([root, where]) != root:
+def _design_link(prov: dict) -> str:
+    """docs/design.md's reproducibility section, linked relative to the folder the report was written to: the
+    ``--out`` of its stored command when that is a path inside the repository it ran in (so that a rebuild
+    elsewhere writes the same bytes), else named without a link."""
+    words = str(prov.get("command", "")).split()
+    out = words[words.index("--out") + 1] if "--out" in words[:-1] else ""
+    rel = os.path.normpath(out) if out else ""
+    if not rel or os.path.isabs(rel) or rel == ".." or rel.startswith(".." + os.sep):
         return "cpgbench's docs/design.md, Reproducibility"
-    rel = os.path.relpath(os.path.join(root, "docs", "design.md"), where).replace(os.sep, "/")
-    return f"[docs/design.md]({rel}#reproducibility)"
+    link = os.path.relpath(os.path.join("docs", "design.md"), rel).replace(os.sep, "/")
+    return f"[docs/design.md]({link}#reproducibility)"
 
 
-def _provenance_line(prov: dict | None, out: str) -> list[str]:
+def _provenance_line(prov: dict | None) -> list[str]:
     if not isinstance(prov, dict) or not prov.get("command"):
         return []
     libs = ", ".join(f"{k} {v}" for k, v in sorted((prov.get("libraries") or {}).items()))
@@ -692,7 +694,7 @@ def _provenance_line(prov: dict | None, out: str) -> list[str]:
             f"({where}; {prov.get('date', 'date unknown')}). A learned policy's episode is reproducible on the same "
             "machine and library build; on another its numbers can differ (the simulation is chaotic, and "
             "floating-point sums differ between builds), a CPG's do not "
-            f"({_design_link(out)}).", ""]
+            f"({_design_link(prov)}).", ""]
 
 
 def build_report(entries: dict[str, dict], out: str, redrawn: Collection[str] = (),
@@ -719,7 +721,7 @@ def build_report(entries: dict[str, dict], out: str, redrawn: Collection[str] = 
             "describe": e["describe"], "control": e["control"], "trained": [float(w) for w in e.get("trained", ())],
             "budget": budget(e["records"]), "table": _table(e["records"]),
             "tracking": tracking(e["records"], e.get("trained", ())), "power_per_progress": mean_ci(eff)}
-    md = _head(entries, data) + _provenance_line(provenance, out) + _summary(entries, data)
+    md = _head(entries, data) + _provenance_line(provenance) + _summary(entries, data)
     for name, e in entries.items():
         md += _section(name, e, data["controllers"][name])
     claims_md, data["claims"] = _claims(entries, data)

@@ -358,18 +358,21 @@ def test_gait_diagram_limbs_say_where_each_foot_is():
     assert report.limb_labels("Other-v0", ["a", "b"]) == ["a", "b"]
 
 
-@pytest.mark.parametrize("where", [("zoo", "report"), ("runs", "report"), ("runs", "studies", "report"), ("zoo",)])
-def test_the_provenance_line_links_design_md_from_wherever_the_report_lies(where):
+@pytest.mark.parametrize("out", ["zoo/report", "runs/report", "runs/studies/report", "zoo", "./runs/r/"])
+def test_the_provenance_line_links_design_md_from_the_folder_the_report_was_written_to(out):
     from cpgbench.io import ROOT
 
-    out = os.path.join(ROOT, *where)
-    link = re.fullmatch(r"\[docs/design\.md\]\((.+)#reproducibility\)", report._design_link(out))
-    assert link, report._design_link(out)
-    assert os.path.isfile(os.path.normpath(os.path.join(out, link.group(1))))
+    got = report._design_link({"command": f"python scripts/report.py --seeds 3 --out {out}"})
+    link = re.fullmatch(r"\[docs/design\.md\]\((.+)#reproducibility\)", got)
+    assert link, got
+    assert os.path.isfile(os.path.normpath(os.path.join(ROOT, out, link.group(1))))
 
 
-def test_a_report_outside_the_repository_names_design_md_without_a_dead_link(tmp_path):
-    assert "](" not in report._design_link(str(tmp_path)) and "design.md" in report._design_link(str(tmp_path))
+@pytest.mark.parametrize("command", ["python scripts/report.py --out /elsewhere/r", "python scripts/report.py",
+                                     "python scripts/report.py --out ../r", "python scripts/report.py --out"])
+def test_a_report_written_outside_the_repository_names_design_md_without_a_dead_link(command):
+    got = report._design_link({"command": command})
+    assert "](" not in got and "design.md" in got
 
 
 def test_the_zoo_gain_study_claims_quote_the_stored_summary():

@@ -17,7 +17,8 @@ SELECTIONS = ("checkpoint-selection/one-stage-fixed25", "checkpoint-selection/tw
               "checkpoint-selection/default-2e6", "checkpoint-selection/default-3.5m-all",
               "checkpoint-selection/default-3.5m-last6", "one-gait/decode-penalty-from-2e6", "one-gait/gain-2e6",
               "one-gait/gain-3.5m-all", "one-gait/gain-3.5m-last6", "two-value-bound/gain-steering-2e6",
-              "two-value-bound/gain-4value-2e6")
+              "two-value-bound/gain-4value-2e6", "default-procedure/fresh-seeds", "default-procedure/continuous",
+              "halfcheetah/seeds")
 
 
 def _stored_selections(folder: str) -> list[tuple[str, dict]]:
