@@ -260,3 +260,18 @@ def test_the_mlp_vs_sb3_comparison_is_reproduced_from_the_stored_progress_files(
     for k in ("runs", "reference"):
         assert again[k]["returns"] == pytest.approx(shipped[k]["returns"])
     assert again["runs"]["mean"] >= 2200.0 and again["permutation_p"] > 0.05
+
+
+def test_the_halfcheetah_default_procedure_passes_on_one_seed_of_three():
+    """research/halfcheetah/seeds: 1 of 3 seeds pass held-out (1-91 %); the two that fail are never monotonic; the
+    passing seed is the one whose motion the clock came to explain (decode gain at the end 0.27 / 0.12 / 0.03)."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["default-4value"]
+    assert (arm["passes_heldout"], arm["of"]) == (1, 3)
+    assert [round(100 * x) for x in arm["ci95"]] == [1, 91]
+    for s in (2, 3):
+        rows = json.load(open(os.path.join(d, f"hc-cvae-gain4-s{s}", "check.json")))["runs"]
+        assert len(rows) == 6 and not any(r["tracking"]["monotonic"] for r in rows)
+    runs = json.load(open(os.path.join(d, "order.json")))["runs"]
+    end = [runs[f"hc-cvae-gain4-s{s}"]["windows"][-1]["decode_gain"] for s in (1, 2, 3)]
+    assert [round(x, 2) for x in end] == [0.27, 0.12, 0.03]
