@@ -29,6 +29,7 @@ def checker_fingerprint() -> str:
 
 
 def file_sha256(path: str) -> str:
+    """The sha256 of a file's bytes (a checkpoint: a cached check row names the exact file it checked)."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
