@@ -22,8 +22,8 @@ import numpy as np
 COLUMNS = ("ep_return", "ep_progress", "tracking_error", "kl", "entropy")
 
 
-def load(run: str) -> dict[str, np.ndarray]:
-    with open(os.path.join(run, "progress.csv")) as f:
+def load(run: str, name: str = "progress.csv") -> dict[str, np.ndarray]:
+    with open(os.path.join(run, name)) as f:
         rows = list(csv.DictReader(f))
     col = {k: np.array([float(r[k] or "nan") for r in rows]) for k in rows[0]}
     if "tracking_error" not in col or np.all(np.isnan(col["tracking_error"])):  # older logs: from the term

@@ -12,7 +12,7 @@ tracking error.  Writes OUT.md and OUT.json.
 from __future__ import annotations
 
 import argparse
-import csv
+import os
 
 import numpy as np
 
@@ -20,14 +20,14 @@ WINDOWS = ((0.2e6, 0.4e6), (0.5e6, 0.7e6), (0.8e6, 1.0e6), (1.3e6, 1.5e6), (1.8e
 
 
 def window_means(path: str, windows=WINDOWS) -> list[dict]:
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
-    col = {k: np.array([float(r[k] or "nan") for r in rows]) for k in
-           ("timesteps", "ep_progress", "decode_error", "decode_base_error", "tracking_error")}
+    from curves import load  # this folder's training-log reader (research/halfcheetah/curves.py)
+
+    col = load(os.path.dirname(path) or ".", os.path.basename(path))
     out = []
     for lo, hi in windows:
         m = (col["timesteps"] > lo) & (col["timesteps"] <= hi)
-        mean = {k: float(np.nanmean(col[k][m])) if m.any() else float("nan") for k in col if k != "timesteps"}
+        mean = {k: float(np.nanmean(col[k][m])) if m.any() else float("nan")
+                for k in ("ep_progress", "decode_error", "decode_base_error", "tracking_error")}
         out.append({"from": lo, "to": hi, "progress": mean["ep_progress"], "tracking_error": mean["tracking_error"],
                     "decode_gain": mean["decode_base_error"] - mean["decode_error"]})
     return out
