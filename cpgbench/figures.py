@@ -355,12 +355,31 @@ def gain_label(name: str, kind: str, base: float) -> str:
             f"as a multiple of the {base:g} it was trained with (log scale)")
 
 
-def sensitivity_figure(csv_path: str, path: str, title: str) -> str:
-    """Redraw one gain study from its sensitivity.csv (Fig. 4.5); returns its budget as text."""
+def study_names(folder: str) -> dict[str, str]:
+    """A stored gain study's learned controllers under their entry's name: its summary.json names the checkpoint
+    each was swept from (``zoo/hc-cvae-default/checkpoint.pt`` -> ``hc-cvae-default``), where studies made before
+    ``gain_sensitivity.py`` named a policy by its folder stored the variant alone (``cvae``)."""
+    path = os.path.join(folder, "summary.json")
+    if not os.path.exists(path):
+        return {}
+    with open(path) as f:
+        ctrls = json.load(f).get("controllers", {})
+    names = {}
+    for name, c in ctrls.items():
+        file = str(c.get("describe", {}).get("file", ""))
+        if file.endswith(".pt"):
+            names[name] = os.path.basename(os.path.dirname(file)) or name
+    return names
+
+
+def sensitivity_figure(csv_path: str, path: str, title: str, names: dict[str, str] | None = None) -> str:
+    """Redraw one gain study from its sensitivity.csv (Fig. 4.5), each controller under ``names``' name for it
+    (default: the one the CSV stores); returns its budget as text."""
     recs = read_csv(csv_path)
+    names = names or {}
     groups: dict[str, list[dict]] = {}
     for r in recs:
-        groups.setdefault(str(r["controller"]), []).append(r)
+        groups.setdefault(names.get(str(r["controller"]), str(r["controller"])), []).append(r)
     labels = {}
     for n, rs in groups.items():
         kind = str(rs[0]["gain_kind"])
@@ -387,9 +406,10 @@ def sensitivity_entry(zoo: str, out: str) -> dict:
         tag = os.path.relpath(folder, zoo).replace(os.sep, "-").removesuffix("-sensitivity")
         tag = "zoo-sensitivity" if tag == "sensitivity" else tag
         files.append(os.path.join(out, f"fig4_5_{tag}.png"))
+        names = study_names(folder)
         b = sensitivity_figure(csv_path, files[-1], f"Fig. 4.5, {repo_relative(folder)}: relative cumulative "
-                                                    "progress vs the actuator gain")
-        ctrls = sorted({str(r["controller"]) for r in read_csv(csv_path)})
+                                                    "progress vs the actuator gain", names=names)
+        ctrls = sorted({names.get(str(r["controller"]), str(r["controller"])) for r in read_csv(csv_path)})
         parts.append(f"{repo_relative(folder)} ({', '.join(ctrls)}; {b})")
         inputs += [csv_path] + [p for p in (os.path.join(folder, "summary.json"),) if os.path.exists(p)]
     if not files:

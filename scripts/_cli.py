@@ -104,6 +104,12 @@ def load_controller(kind: str, path: str | None, env_id: str | None = None, **kw
     return LearnedController(path, env_id=env_id, **kwargs)
 
 
+def entry_name(path: str) -> str:
+    """A learned policy's name in reports and studies: its folder's (zoo/ant-cvae-clock/checkpoint.pt ->
+    ant-cvae-clock), since the variant alone (cvae, vae) repeats across entries."""
+    return os.path.basename(os.path.dirname(os.path.abspath(path)))
+
+
 def checkpoint_labels(checkpoints: list[str], labels: list[str] | None,
                       groups: list[str] | None) -> list[str]:
     """One label per checkpoint (default: its folder's name); a one-line error when ``labels`` or ``groups``

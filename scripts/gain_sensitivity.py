@@ -7,7 +7,15 @@ from __future__ import annotations
 import argparse
 import os
 
-from cpgbench_scripts._cli import CommandParser, HelpFormatter, add_episode_flags, load_controller, progress_bar, run
+from cpgbench_scripts._cli import (
+    CommandParser,
+    HelpFormatter,
+    add_episode_flags,
+    entry_name,
+    load_controller,
+    progress_bar,
+    run,
+)
 
 DEFAULT_CPG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "zoo", "cpg-thesis", "cpg.json")
 
@@ -75,7 +83,7 @@ def main(argv: list[str] | None = None) -> None:
         a.scales, a.omegas, a.seeds, a.steps = [0.3, 1.0, 3.0], a.omegas[:1], 1, 300
     ctrls = [load_controller("cpg", a.cpg or os.path.normpath(DEFAULT_CPG))]
     if a.checkpoint:
-        ctrls.append(load_controller("learned", a.checkpoint, env_id=ctrls[0].env_id))
+        ctrls.append(load_controller("learned", a.checkpoint, env_id=ctrls[0].env_id, name=entry_name(a.checkpoint)))
     os.makedirs(a.out, exist_ok=True)
     groups, all_recs, summary = {}, [], {"provenance": provenance(), "controllers": {}}
     with make_executor(a.executor, a.workers) as ex:

@@ -15,6 +15,7 @@ from cpgbench_scripts._cli import (
     add_episode_flags,
     add_video_flags,
     check_video_flags,
+    entry_name,
     load_controller,
     progress_bar,
     record_videos,
@@ -98,10 +99,8 @@ def main(argv: list[str] | None = None) -> None:
         from cpgbench.errors import CpgbenchError
 
         raise CpgbenchError("give at least one --cpgs FILE or --checkpoints FILE")
-    # a learned policy is named by its folder (zoo/ant-cvae-clock -> ant-cvae-clock): variants repeat
     ctrls = [load_controller("cpg", p) for p in a.cpgs] + [
-        load_controller("learned", p, name=os.path.basename(os.path.dirname(os.path.abspath(p))))
-        for p in a.checkpoints]
+        load_controller("learned", p, name=entry_name(p)) for p in a.checkpoints]
     # taken before anything is written: the report's own files in a tracked --out would mark the commit dirty
     prov = provenance(libraries=library_versions(), executor=a.executor, workers=a.workers)
     names = {}

@@ -139,3 +139,20 @@ def test_bad_input_is_one_line(tmp_path):
     assert p.returncode == 2 and p.stderr.strip().startswith("error: --zoo")
     p = run_script("figures", "--out", tmp_path, "--encoded-entries", "no-such-entry")
     assert p.returncode == 2 and "no-such-entry" in p.stderr
+
+
+def test_a_stored_study_names_its_learned_controller_by_the_entry_it_was_swept_from(tmp_path):
+    """The HalfCheetah gain study stored its CVAE as `cvae`; its summary.json names zoo/hc-cvae-default."""
+    study = tmp_path / "zoo" / "gain-study-halfcheetah"
+    os.makedirs(study)
+    for f in ("sensitivity.csv", "summary.json"):
+        shutil.copy(os.path.join(ROOT, "zoo", "gain-study-halfcheetah", f), study / f)
+    assert figures.study_names(str(study)) == {"cvae": "hc-cvae-default"}
+    os.makedirs(tmp_path / "out")
+    made = figures.sensitivity_entry(str(tmp_path / "zoo"), str(tmp_path / "out"))
+    assert made["files"] and os.path.exists(made["files"][0])
+    assert "(cpg-halfcheetah-thesis, hc-cvae-default;" in made["caption"] and "cvae;" not in made["caption"]
+    os.remove(study / "summary.json")  # without it, the names the CSV stores
+    assert figures.study_names(str(study)) == {}
+    assert "(cpg-halfcheetah-thesis, cvae;" in figures.sensitivity_entry(str(tmp_path / "zoo"),
+                                                                         str(tmp_path / "out"))["caption"]

@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import shutil
 
 import imageio.v2 as imageio
 import pytest
@@ -55,12 +56,14 @@ def test_evaluate_writes_csv_plot_and_gait_diagrams(tiny, tmp_path):
 
 
 def test_gain_sensitivity_quick_with_a_torque_controller(tiny, tmp_path):
-    script("gain_sensitivity.py", "--cpg", tiny / "cpg" / "cpg.json", "--checkpoint", tiny / "cvae" / "checkpoint.pt",
-           "--quick", "--workers", 0, "--out", tmp_path)
+    os.makedirs(tmp_path / "an-entry")  # a learned policy is named by its folder, as in the report
+    shutil.copy(tiny / "cvae" / "checkpoint.pt", tmp_path / "an-entry" / "checkpoint.pt")
+    script("gain_sensitivity.py", "--cpg", tiny / "cpg" / "cpg.json", "--checkpoint",
+           tmp_path / "an-entry" / "checkpoint.pt", "--quick", "--workers", 0, "--out", tmp_path)
     cols = header(tmp_path / "sensitivity.csv")
     assert {"position_gain", "gain_scale", "relative_progress", "torque_scale", "torque_limit"} <= set(cols)
     s = json.loads((tmp_path / "summary.json").read_text())
-    assert set(s["controllers"]) == {"cpg-thesis", "cvae"}
+    assert set(s["controllers"]) == {"cpg-thesis", "an-entry"}
     assert (tmp_path / "sensitivity.png").exists()
     p = script("gain_sensitivity.py", "--cpg", tiny / "cpg" / "cpg.json", "--scales", "-1", "--omegas", 10,
                "--seeds", 1, "--steps", 10, "--workers", 0, "--out", tmp_path / "x", ok=False)
