@@ -275,3 +275,25 @@ def test_the_halfcheetah_default_procedure_passes_on_one_seed_of_three():
     runs = json.load(open(os.path.join(d, "order.json")))["runs"]
     end = [runs[f"hc-cvae-gain4-s{s}"]["windows"][-1]["decode_gain"] for s in (1, 2, 3)]
     assert [round(x, 2) for x in end] == [0.27, 0.12, 0.03]
+
+
+def test_the_halfcheetah_slips_are_those_of_the_stored_episodes_and_the_early_ramp_fails_at_the_top():
+    """research/halfcheetah/seeds/slips.json re-derived from the selections' eval CSVs; with the early ramp seed 2
+    follows the clock from 10 to 20 and leaves it at 22.5 and 25, where the default ramp's failing seeds leave it
+    above 10."""
+    import importlib.util
+
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    spec = importlib.util.spec_from_file_location("slips", os.path.join(RESEARCH, "halfcheetah", "slips.py"))
+    slips = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(slips)
+    stored = json.load(open(os.path.join(d, "slips.json")))["runs"]
+    for run, by_omega in stored.items():
+        assert json.loads(json.dumps(slips.slips(slips.episodes(os.path.join(d, run))))) == by_omega, run
+    on = {run: {w: (c["on_cycle"], c["episodes"]) for w, c in r.items()} for run, r in stored.items()}
+    for run in ("hc-cvae-early-s2", "hc-cvae-early-s2-mid"):
+        low = [on[run][w] for w in ("10", "12.5", "15", "17.5", "20")]
+        high = [on[run][w] for w in ("22.5", "25")]
+        assert sum(k for k, _ in low) >= 0.8 * sum(n for _, n in low) and sum(k for k, _ in high) <= 3
+    for s in (2, 3):
+        assert all(on[f"hc-cvae-gain4-s{s}"][w][0] == 0 for w in ("15", "17.5", "20", "22.5", "25"))
