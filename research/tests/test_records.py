@@ -275,6 +275,24 @@ def test_the_halfcheetah_default_procedure_passes_on_one_seed_of_three():
     runs = json.load(open(os.path.join(d, "order.json")))["runs"]
     end = [runs[f"hc-cvae-gain4-s{s}"]["windows"][-1]["decode_gain"] for s in (1, 2, 3)]
     assert [round(x, 2) for x in end] == [0.27, 0.12, 0.03]
+    early = json.load(open(os.path.join(d, "summary.json")))["arms"]["early-ramp"]
+    assert (early["passes_heldout"], early["of"]) == (1, 3)
+
+
+def test_the_passing_halfcheetah_runs_walk_and_follow_the_clock_at_every_checked_omega_held_out():
+    """research/halfcheetah/seeds/README.md's table of the passing runs: held-out worst case >= 500 at every omega
+    10-25 (step 2.5; 12.5, 17.5, 22.5 trained by no run) and the gait within 2 % of the cycle."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    quoted = {"hc-cvae-gain4-s1": [1393, 1389, 1544, 1626, 1517, 1396, 1245],
+              "hc-cvae-early-s3": [1690, 1688, 1864, 1593, 1527, 1088, 862]}
+    for run, worst in quoted.items():
+        sel = json.load(open(os.path.join(d, run, "selection.json")))
+        held = json.load(open(os.path.join(d, run, "heldout.json")))["runs"][0]
+        assert sel["passes_heldout"] and held["first_seed"] == 4
+        per = held["per_omega"]
+        assert [float(w) for w in per] == [10.0, 12.5, 15.0, 17.5, 20.0, 22.5, 25.0]
+        assert [round(v["min_progress"]) for v in per.values()] == worst and min(worst) >= 500
+        assert all(abs(v["observed_omega"] / v["cycle_omega"] - 1) < 0.02 for v in per.values())
 
 
 def test_the_halfcheetah_slips_are_those_of_the_stored_episodes_and_the_early_ramp_fails_at_the_top():
