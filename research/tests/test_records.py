@@ -18,7 +18,7 @@ SELECTIONS = ("checkpoint-selection/one-stage-fixed25", "checkpoint-selection/tw
               "checkpoint-selection/default-3.5m-last6", "one-gait/decode-penalty-from-2e6", "one-gait/gain-2e6",
               "one-gait/gain-3.5m-all", "one-gait/gain-3.5m-last6", "two-value-bound/gain-steering-2e6",
               "two-value-bound/gain-4value-2e6", "default-procedure/fresh-seeds", "default-procedure/continuous",
-              "halfcheetah/seeds")
+              "halfcheetah/seeds", "two-value-bound/mirror-2e6")
 
 
 def _stored_selections(folder: str) -> list[tuple[str, dict]]:
@@ -187,6 +187,18 @@ def test_the_4_value_gain_form_runs_are_the_clock_gain_preset_over_four_omegas()
         assert dataclasses.replace(stored, omegas=(10.0, 25.0)) == _preset(stored, "clock-gain"), p
 
 
+def test_the_mirror_runs_are_the_default_over_two_omegas_with_the_mirror_term():
+    """two-value-bound/mirror-2e6: `train_learned.py --omegas 10 25 --mirror 1 --workers 0 --seed S`: the default
+    preset's config but for p(omega) over {10, 25} (the clock-gain preset's) and the mirror term at coefficient 1."""
+    import dataclasses
+
+    for p, _, _, raw in _configs("two-value-bound/mirror-2e6", min_runs=1):
+        stored = _current(raw)
+        assert stored.mirror is not None and stored.mirror.coef == 1.0, p
+        assert tuple(stored.omegas) == (10.0, 25.0), p
+        assert dataclasses.replace(stored, mirror=None) == _preset(stored, "clock-gain"), p
+
+
 def _continued(folder: str, recipe: str):
     """The runs resumed from 2e6 to 3.5e6 steps with `--timesteps 3500000 --resume`: each candidate carries the
     budget of its segment (2e6 up to the resume, 3.5e6 after it) and is the preset's config otherwise."""
@@ -315,3 +327,19 @@ def test_the_halfcheetah_slips_are_those_of_the_stored_episodes_and_the_early_ra
         assert sum(k for k, _ in low) >= 0.8 * sum(n for _, n in low) and sum(k for k, _ in high) <= 3
     for s in (2, 3):
         assert all(on[f"hc-cvae-gain4-s{s}"][w][0] == 0 for w in ("15", "17.5", "20", "22.5", "25"))
+
+
+def test_the_mirror_arm_numbers_the_readme_quotes():
+    """two-value-bound/README.md's mirror section: seed 9 with the mirror term passes both stages on 4 of 6
+    candidates (0 of 6 without), fails held-out, and none of its failing stage-1 cells between the trained omegas
+    veers (2 of 5 without)."""
+    d = os.path.join(RESEARCH, "two-value-bound", "mirror-2e6")
+    s = json.load(open(os.path.join(d, "summary.json")))
+    arm = s["arms"]["clock-gain + mirror 1, 2-value"]
+    assert arm["of"] >= 1
+    sel = json.load(open(os.path.join(d, "ant-cvae-mirror-s9", "selection.json")))
+    assert sel["chosen"] == "ant-cvae-mirror-s9-1.720M" and not sel["passes_heldout"]
+    fm = s["failure_modes"]
+    mir, base = fm["ant-cvae-mirror-s9"]["between"], fm["ant-cvae-gain-s9"]["between"]
+    assert (mir["walks"]["cells"], mir["fails"]["cells"], mir["fails"]["modes"]["veered"]) == (10, 2, 0)
+    assert (base["walks"]["cells"], base["fails"]["cells"], base["fails"]["modes"]["veered"]) == (7, 5, 2)
