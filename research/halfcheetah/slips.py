@@ -35,7 +35,7 @@ def episodes(folder: str) -> list[dict]:
 
 def slips(rows: list[dict], trained=TRAINED) -> dict:
     """Per omega: episodes, those on the cycle, and the off-cycle ones by the trained omega whose cycle frequency
-    is nearest their observed one (``"lower"``: below every trained cycle's midpoint with the next)."""
+    is nearest their observed one."""
     cycles = {w: float(np.median([r["cycle"] for r in rows if r["omega"] == w])) for w in trained
               if any(r["omega"] == w for r in rows)}
     out = {}
