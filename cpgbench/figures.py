@@ -372,9 +372,10 @@ def study_names(folder: str) -> dict[str, str]:
     return names
 
 
-def sensitivity_figure(csv_path: str, path: str, title: str, names: dict[str, str] | None = None) -> str:
+def sensitivity_figure(csv_path: str, path: str, title: str,
+                       names: dict[str, str] | None = None) -> tuple[str, list[str]]:
     """Redraw one gain study from its sensitivity.csv (Fig. 4.5), each controller under ``names``' name for it
-    (default: the one the CSV stores); returns its budget as text."""
+    (default: the one the CSV stores); returns its budget as text and the controllers' names, sorted."""
     recs = read_csv(csv_path)
     names = names or {}
     groups: dict[str, list[dict]] = {}
@@ -395,7 +396,7 @@ def sensitivity_figure(csv_path: str, path: str, title: str, names: dict[str, st
     b = (f"n = {'-'.join(map(str, n))} reset seeds x {'-'.join(map(str, steps))} control steps per point, "
          f"{len(scales)} scales {scales[0]:g}x-{scales[-1]:g}x, omega {_omegas_text(omegas)} rad/s")
     plots.sensitivity_plot(groups, path, title=f"{title}\n{b}", xlabels=labels)
-    return b
+    return b, sorted(groups)
 
 
 def sensitivity_entry(zoo: str, out: str) -> dict:
@@ -406,10 +407,8 @@ def sensitivity_entry(zoo: str, out: str) -> dict:
         tag = os.path.relpath(folder, zoo).replace(os.sep, "-").removesuffix("-sensitivity")
         tag = "zoo-sensitivity" if tag == "sensitivity" else tag
         files.append(os.path.join(out, f"fig4_5_{tag}.png"))
-        names = study_names(folder)
-        b = sensitivity_figure(csv_path, files[-1], f"Fig. 4.5, {repo_relative(folder)}: relative cumulative "
-                                                    "progress vs the actuator gain", names=names)
-        ctrls = sorted({names.get(str(r["controller"]), str(r["controller"])) for r in read_csv(csv_path)})
+        b, ctrls = sensitivity_figure(csv_path, files[-1], f"Fig. 4.5, {repo_relative(folder)}: relative "
+                                      "cumulative progress vs the actuator gain", names=study_names(folder))
         parts.append(f"{repo_relative(folder)} ({', '.join(ctrls)}; {b})")
         inputs += [csv_path] + [p for p in (os.path.join(folder, "summary.json"),) if os.path.exists(p)]
     if not files:
