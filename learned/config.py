@@ -64,7 +64,7 @@ class TrainConfig:
     version: int = CONFIG_VERSION  # the stored format's version (:func:`migrate_config`)
     env_id: str = "AntBulletEnv-v0"
     variant: str = "cvae"
-    omegas: tuple[float, ...] = (10.0, 25.0)  # discrete uniform p(omega); empty when omega_range is set
+    omegas: tuple[float, ...] = (10.0, 25.0)  # discrete p(omega), one entry per episode; empty with omega_range
     omega_range: tuple[float, float] | None = None  # continuous uniform p(omega)
     timesteps: int = 3_000_000
     beta: float = 10.0  # intrinsic reward coefficient (Eq. 3.5)

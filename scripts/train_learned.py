@@ -33,7 +33,8 @@ def make_parser() -> argparse.ArgumentParser:
     ap.add_argument("--variant", choices=VARIANTS, default=d.variant, help="representation model (mlp: plain PPO)")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--omegas", type=float, nargs="*", default=None,
-                   help="discrete uniform p(omega) (default: 10 15 20 25 with clock-gain4, else "
+                   help="discrete p(omega): each episode draws one entry of the list uniformly, so a value listed "
+                        "twice is drawn twice as often (default: 10 15 20 25 with clock-gain4, else "
                         f"{' '.join(f'{w:g}' for w in d.omegas)})")
     g.add_argument("--omega-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                    help="continuous uniform p(omega) over [LO, HI]")

@@ -17,7 +17,7 @@ from learned.checkpoint import build_agent, load_checkpoint
 from learned.config import CONFIG_VERSION, TrainConfig, table_defaults
 from learned.extensions import ClockDecodeConfig
 from learned.policy import LearnedController
-from learned.trainer import intrinsic_reward, intrinsic_weight, train
+from learned.trainer import intrinsic_reward, intrinsic_weight, sample_omegas, train
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 TINY = dict(num_envs=2, n_steps=64, minibatches=4, epochs=2, workers=0, checkpoint_every=2)
@@ -689,3 +689,14 @@ def test_a_damaged_checkpoint_falls_back_on_the_one_before_it(tmp_path, capsys):
     for k in a["model"]:
         torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
     assert [r["update"] for r in csv.DictReader(open(hit / "progress.csv"))] == ["1", "2", "3", "4"]
+
+
+def test_a_repeated_omega_is_drawn_as_often_as_it_is_listed():
+    """--omegas is a multiset: each episode draws one entry uniformly, so 25 listed twice of three is drawn 2/3 of
+    the time (a binomial 4-sigma band over 30,000 draws), and the support is the listed values only."""
+    cfg = TrainConfig(omegas=(10.0, 25.0, 25.0))
+    draws = sample_omegas(cfg, np.random.default_rng(0), 30_000)
+    assert set(np.unique(draws)) == {10.0, 25.0}
+    sd = math.sqrt(30_000 * (2 / 3) * (1 / 3))
+    assert abs(int((draws == 25.0).sum()) - 20_000) < 4 * sd
+    assert cfg.omega_bounds == (10.0, 25.0)
