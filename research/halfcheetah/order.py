@@ -2,8 +2,9 @@
 """What a run had made before the intrinsic term weighed, and what the clock-decoding term then found: per
 training log (``progress.csv``), over windows of training steps, the mean training progress per episode and the
 clock-decoding gain (``decode_base_error - decode_error``: how much better the clock's state decodes the next
-observation than omega alone does; 0 = the motion carries nothing of the clock beyond omega), and the
-tracking error.  Writes OUT.md and OUT.json.
+observation than omega alone does; 0 = the motion carries nothing of the clock beyond omega), the
+tracking error, and what PPO was paid per step: the env's reward and the clock terms (the intrinsic reward: the
+tracking term and the decoding gain, with beta and the ramp).  Writes OUT.md and OUT.json.
 
   python research/halfcheetah/order.py --log s1=zoo/hc-cvae-default/progress.csv \
       s2=research/halfcheetah/seeds/curves/hc-cvae-gain4-s2.csv --out research/halfcheetah/seeds/order
@@ -27,9 +28,12 @@ def window_means(path: str, windows=WINDOWS) -> list[dict]:
     for lo, hi in windows:
         m = (col["timesteps"] > lo) & (col["timesteps"] <= hi)
         mean = {k: float(np.nanmean(col[k][m])) if m.any() else float("nan")
-                for k in ("ep_progress", "decode_error", "decode_base_error", "tracking_error")}
+                for k in ("ep_progress", "ep_return", "ep_length", "intrinsic", "decode_error", "decode_base_error",
+                          "tracking_error")}
         out.append({"from": lo, "to": hi, "progress": mean["ep_progress"], "tracking_error": mean["tracking_error"],
-                    "decode_gain": mean["decode_base_error"] - mean["decode_error"]})
+                    "decode_gain": mean["decode_base_error"] - mean["decode_error"],
+                    "env_reward_per_step": mean["ep_return"] / mean["ep_length"],
+                    "clock_terms_per_step": mean["intrinsic"]})
     return out
 
 
@@ -49,7 +53,10 @@ def main(argv=None) -> None:
           "Means over the logged updates in each window of training steps (4096 steps per update).", ""]
     for title, key, spec in (("training progress per episode", "progress", ".0f"),
                              ("clock-decoding gain (omega-only decoder's error less the clock's)", "decode_gain",
-                              ".2f"), ("tracking error", "tracking_error", ".2f")):
+                              ".2f"), ("tracking error", "tracking_error", ".2f"),
+                             ("env reward per step (episode return / length)", "env_reward_per_step", ".2f"),
+                             ("clock terms per step (the intrinsic reward PPO was paid)", "clock_terms_per_step",
+                              ".2f")):
         md += [f"**{title}**", "", "| run | " + " | ".join(span) + " |", "|---|" + "---|" * len(span)]
         md += [f"| {k} | " + " | ".join(format(w[key], spec) for w in r["windows"]) + " |" for k, r in runs.items()]
         md.append("")

@@ -325,8 +325,31 @@ def test_the_halfcheetah_slips_are_those_of_the_stored_episodes_and_the_early_ra
         low = [on[run][w] for w in ("10", "12.5", "15", "17.5", "20")]
         high = [on[run][w] for w in ("22.5", "25")]
         assert sum(k for k, _ in low) >= 0.8 * sum(n for _, n in low) and sum(k for k, _ in high) <= 3
-    for s in (2, 3):
-        assert all(on[f"hc-cvae-gain4-s{s}"][w][0] == 0 for w in ("15", "17.5", "20", "22.5", "25"))
+    for run in ("hc-cvae-gain4-s2", "hc-cvae-gain4-s3", "hc-cvae-top-s2"):
+        assert all(on[run][w][0] == 0 for w in ("15", "17.5", "20", "22.5", "25")), run
+
+
+def test_the_top_weighted_halfcheetah_run_keeps_one_gait_and_the_pay_the_readme_quotes():
+    """research/halfcheetah/seeds/README.md: p(omega) weighted toward 20 and 25 fails on seed 2 (0 of 6 candidates,
+    slopes -0.05 to 0.13, none monotonic, worst case 1,333-1,759), and at 1.8-2.0M the one-gait runs are not paid
+    less per step (env reward + clock terms) than the passing ones."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["top-weighted"]
+    assert (arm["passes_heldout"], arm["of"]) == (0, 1)
+    rows = json.load(open(os.path.join(d, "hc-cvae-top-s2", "check.json")))["runs"]
+    assert len(rows) == 6 and not any(r["tracking"]["monotonic"] or r["passes"] for r in rows)
+    slopes = [r["tracking"]["slope_vs_cycle"] for r in rows]
+    assert (round(min(slopes), 2), round(max(slopes), 2)) == (-0.05, 0.13)
+    worst = [v["min_progress"] for r in rows for v in r["per_omega"].values()]
+    assert (round(min(worst)), round(max(worst))) == (1333, 1759)
+    end = {k: r["windows"][-1] for k, r in json.load(open(os.path.join(d, "order.json")))["runs"].items()}
+    paid = {k: (round(w["env_reward_per_step"], 2), round(w["clock_terms_per_step"], 2),
+                round(w["env_reward_per_step"] + w["clock_terms_per_step"], 2)) for k, w in end.items()}
+    assert paid["hc-cvae-gain4-s1"] == (1.46, 0.16, 1.62) and paid["hc-cvae-early-s3"] == (1.10, 0.31, 1.42)
+    assert paid["hc-cvae-gain4-s2"] == (1.66, -0.26, 1.40) and paid["hc-cvae-gain4-s3"] == (2.05, -0.30, 1.75)
+    assert paid["hc-cvae-top-s2"] == (1.58, -0.08, 1.50)
+    assert max(paid[k][2] for k in ("hc-cvae-gain4-s2", "hc-cvae-gain4-s3", "hc-cvae-top-s2")) > \
+        min(paid[k][2] for k in ("hc-cvae-gain4-s1", "hc-cvae-early-s3"))
 
 
 def test_the_mirror_arm_numbers_the_readme_quotes():
