@@ -2,6 +2,7 @@
 configurations checked to be the presets they are said to be.  Run on demand: ``python -m pytest research/tests``
 (not part of the product's suite)."""
 
+import csv
 import glob
 import json
 import os
@@ -353,16 +354,23 @@ def test_the_top_weighted_halfcheetah_run_keeps_one_gait_and_the_pay_the_readme_
 
 
 def test_the_mirror_arm_numbers_the_readme_quotes():
-    """two-value-bound/README.md's mirror section: seed 9 with the mirror term passes both stages on 4 of 6
-    candidates (0 of 6 without), fails held-out, and none of its failing stage-1 cells between the trained omegas
-    veers (2 of 5 without)."""
+    """two-value-bound/README.md's mirror section: seeds 9 and 10 with the mirror term pass both stages on 4 and 2 of
+    6 candidates (0 of 6 each without) and fail held-out (seed 10 at omega 10, reset seed 5, turned past pi/2); none
+    of their failing stage-1 cells between the trained omegas veers (2 of 5 and 11 of 11 without)."""
     d = os.path.join(RESEARCH, "two-value-bound", "mirror-2e6")
     s = json.load(open(os.path.join(d, "summary.json")))
     arm = s["arms"]["clock-gain + mirror 1, 2-value"]
-    assert arm["of"] >= 1
-    sel = json.load(open(os.path.join(d, "ant-cvae-mirror-s9", "selection.json")))
-    assert sel["chosen"] == "ant-cvae-mirror-s9-1.720M" and not sel["passes_heldout"]
+    assert arm["of"] >= 2
+    chosen = {9: "ant-cvae-mirror-s9-1.720M", 10: "ant-cvae-mirror-s10-1.966M"}
+    for seed, label in chosen.items():
+        sel = json.load(open(os.path.join(d, f"ant-cvae-mirror-s{seed}", "selection.json")))
+        assert sel["chosen"] == label and not sel["passes_heldout"]
+    with open(os.path.join(d, "ant-cvae-mirror-s10", "eval_ant-cvae-mirror-s10-1.966M-ho.csv")) as f:
+        bad = [r for r in csv.DictReader(f) if float(r["progress_return"]) < 500]
+    assert [(float(r["omega"]), int(r["seed"])) for r in bad] == [(10.0, 5)] and abs(float(bad[0]["net_turn"])) > 1.57
     fm = s["failure_modes"]
-    mir, base = fm["ant-cvae-mirror-s9"]["between"], fm["ant-cvae-gain-s9"]["between"]
-    assert (mir["walks"]["cells"], mir["fails"]["cells"], mir["fails"]["modes"]["veered"]) == (10, 2, 0)
-    assert (base["walks"]["cells"], base["fails"]["cells"], base["fails"]["modes"]["veered"]) == (7, 5, 2)
+    quoted = {"ant-cvae-mirror-s9": (10, 2, 0), "ant-cvae-gain-s9": (7, 5, 2),
+              "ant-cvae-mirror-s10": (11, 1, 0), "ant-cvae-gain-s10": (1, 11, 11)}
+    for run, cells in quoted.items():
+        b = fm[run]["between"]
+        assert (b["walks"]["cells"], b["fails"]["cells"], b["fails"]["modes"]["veered"]) == cells, run
