@@ -328,6 +328,26 @@ def test_the_halfcheetah_slips_are_those_of_the_stored_episodes_and_the_early_ra
         assert sum(k for k, _ in low) >= 0.8 * sum(n for _, n in low) and sum(k for k, _ in high) <= 3
     for run in ("hc-cvae-gain4-s2", "hc-cvae-gain4-s3", "hc-cvae-top-s2"):
         assert all(on[run][w][0] == 0 for w in ("15", "17.5", "20", "22.5", "25")), run
+    assert [on["hc-cvae-beta3-s2"][w] for w in ("10", "12.5", "15", "17.5", "20", "22.5", "25")] == \
+        [(10, 12), (10, 12), (10, 12), (1, 12), (0, 12), (0, 12), (0, 12)]
+
+
+def test_with_beta_3_the_halfcheetah_gait_locks_to_a_third_of_the_clock_above_15():
+    """research/halfcheetah/seeds/README.md: beta 3 on seed 2 fails (0 of 6, slopes -0.50 to -0.05), its tracking
+    error at the end is the passing runs' (0.09), and its off-cycle episodes at 17.5-25 step at a third of the
+    cycle frequency."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["beta3"]
+    assert (arm["passes_heldout"], arm["of"]) == (0, 1)
+    rows = json.load(open(os.path.join(d, "hc-cvae-beta3-s2", "check.json")))["runs"]
+    slopes = [r["tracking"]["slope_vs_cycle"] for r in rows]
+    assert len(rows) == 6 and not any(r["passes"] for r in rows)
+    assert (round(min(slopes), 2), round(max(slopes), 2)) == (-0.50, -0.05)
+    end = json.load(open(os.path.join(d, "order.json")))["runs"]["hc-cvae-beta3-s2"]["windows"][-1]
+    assert round(end["tracking_error"], 2) == 0.09
+    off = json.load(open(os.path.join(d, "slips.json")))["runs"]["hc-cvae-beta3-s2"]
+    for w in ("17.5", "20", "22.5", "25"):
+        assert abs(off[w]["off_observed_median"] / (off[w]["cycle"] / 3) - 1) < 0.02, w
 
 
 def test_the_top_weighted_halfcheetah_run_keeps_one_gait_and_the_pay_the_readme_quotes():
