@@ -332,17 +332,25 @@ def test_the_halfcheetah_slips_are_those_of_the_stored_episodes_and_the_early_ra
         [(10, 12), (10, 12), (10, 12), (1, 12), (0, 12), (0, 12), (0, 12)]
 
 
+def _one_failed_hc_run(arm: str, run: str) -> tuple[list[dict], tuple[float, float]]:
+    """research/halfcheetah/seeds: an arm of one run that fails (0 of 1 held-out, none of its 6 candidates passes);
+    its candidates' check rows and their slope range (rounded to 0.01)."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    a = json.load(open(os.path.join(d, "summary.json")))["arms"][arm]
+    assert (a["passes_heldout"], a["of"]) == (0, 1)
+    rows = json.load(open(os.path.join(d, run, "check.json")))["runs"]
+    assert len(rows) == 6 and not any(r["passes"] for r in rows)
+    slopes = [r["tracking"]["slope_vs_cycle"] for r in rows]
+    return rows, (round(min(slopes), 2), round(max(slopes), 2))
+
+
 def test_with_beta_3_the_halfcheetah_gait_locks_to_a_third_of_the_clock_above_15():
     """research/halfcheetah/seeds/README.md: beta 3 on seed 2 fails (0 of 6, slopes -0.50 to -0.05), its tracking
     error at the end is the passing runs' (0.09), and its off-cycle episodes at 17.5-25 step at a third of the
     cycle frequency."""
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
-    arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["beta3"]
-    assert (arm["passes_heldout"], arm["of"]) == (0, 1)
-    rows = json.load(open(os.path.join(d, "hc-cvae-beta3-s2", "check.json")))["runs"]
-    slopes = [r["tracking"]["slope_vs_cycle"] for r in rows]
-    assert len(rows) == 6 and not any(r["passes"] for r in rows)
-    assert (round(min(slopes), 2), round(max(slopes), 2)) == (-0.50, -0.05)
+    _, slopes = _one_failed_hc_run("beta3", "hc-cvae-beta3-s2")
+    assert slopes == (-0.50, -0.05)
     end = json.load(open(os.path.join(d, "order.json")))["runs"]["hc-cvae-beta3-s2"]["windows"][-1]
     assert round(end["tracking_error"], 2) == 0.09
     off = json.load(open(os.path.join(d, "slips.json")))["runs"]["hc-cvae-beta3-s2"]
@@ -355,12 +363,8 @@ def test_the_top_weighted_halfcheetah_run_keeps_one_gait_and_the_pay_the_readme_
     slopes -0.05 to 0.13, none monotonic, worst case 1,333-1,759), and at 1.8-2.0M the one-gait runs are not paid
     less per step (env reward + clock terms) than the passing ones."""
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
-    arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["top-weighted"]
-    assert (arm["passes_heldout"], arm["of"]) == (0, 1)
-    rows = json.load(open(os.path.join(d, "hc-cvae-top-s2", "check.json")))["runs"]
-    assert len(rows) == 6 and not any(r["tracking"]["monotonic"] or r["passes"] for r in rows)
-    slopes = [r["tracking"]["slope_vs_cycle"] for r in rows]
-    assert (round(min(slopes), 2), round(max(slopes), 2)) == (-0.05, 0.13)
+    rows, slopes = _one_failed_hc_run("top-weighted", "hc-cvae-top-s2")
+    assert not any(r["tracking"]["monotonic"] for r in rows) and slopes == (-0.05, 0.13)
     worst = [v["min_progress"] for r in rows for v in r["per_omega"].values()]
     assert (round(min(worst)), round(max(worst))) == (1333, 1759)
     end = {k: r["windows"][-1] for k, r in json.load(open(os.path.join(d, "order.json")))["runs"].items()}
