@@ -66,6 +66,10 @@ class TrainConfig:
     variant: str = "cvae"
     omegas: tuple[float, ...] = (10.0, 25.0)  # discrete p(omega), one entry per episode; empty with omega_range
     omega_range: tuple[float, float] | None = None  # continuous uniform p(omega)
+    # a curriculum over omega: for the first `first_omegas_until` fraction of the run each episode draws one entry of
+    # `first_omegas` uniformly instead of p(omega); each lies within p(omega)'s bounds.  () = off (the default)
+    first_omegas: tuple[float, ...] = ()
+    first_omegas_until: float = 0.0
     timesteps: int = 3_000_000
     beta: float = 10.0  # intrinsic reward coefficient (Eq. 3.5)
     lam: float = 0.007  # variational loss coefficient (Eq. 3.9)
@@ -173,6 +177,17 @@ class TrainConfig:
             raise CpgbenchError("the omega list is empty: give --omegas or --omega-range")
         else:
             [check_omega(w) for w in self.omegas]
+        if not self.first_omegas and self.first_omegas_until == 0.0:
+            return
+        if not self.first_omegas:
+            raise CpgbenchError("a first-omegas fraction needs the first omegas (--first-omegas)")
+        if not (isinstance(self.first_omegas_until, (int, float)) and 0.0 < self.first_omegas_until <= 1.0):
+            raise CpgbenchError(f"the first omegas' fraction of the run must lie in (0, 1], got "
+                                f"{self.first_omegas_until!r}")
+        lo, hi = self.omega_bounds
+        for w in self.first_omegas:
+            if not lo <= check_omega(w) <= hi:
+                raise CpgbenchError(f"first omega {w:g} lies outside p(omega)'s bounds [{lo:g}, {hi:g}]")
 
     def _check_policy_omega(self) -> None:
         if not (math.isfinite(self.policy_omega_fixed) and self.policy_omega_fixed >= 0.0):
@@ -218,8 +233,9 @@ class TrainConfig:
                 if f.name in d["mirror"]:
                     require_like(d["mirror"][f.name], default_of(f), field("mirror", f.name))
         d = dict(d)
-        if "omegas" in d:
-            d["omegas"] = tuple(d["omegas"])
+        for name in ("omegas", "first_omegas"):
+            if name in d:
+                d[name] = tuple(d[name])
         if d.get("omega_range") is not None:
             d["omega_range"] = tuple(d["omega_range"])
         if isinstance(d.get("clock_decode"), dict):

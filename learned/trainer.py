@@ -51,7 +51,15 @@ LOG_COLUMNS = ("update", "timesteps", "wall_s", "env_steps_per_s", "collect_s", 
                *extensions.COLUMNS)
 
 
-def sample_omegas(cfg: TrainConfig, rng: np.random.Generator, n: int) -> np.ndarray:
+def _in_first_omegas(cfg: TrainConfig, progress: float) -> bool:
+    return bool(cfg.first_omegas) and progress < cfg.first_omegas_until
+
+
+def sample_omegas(cfg: TrainConfig, rng: np.random.Generator, n: int, progress: float = 1.0) -> np.ndarray:
+    """``n`` episodes' omegas at ``progress`` (a fraction of the run): drawn from the first omegas before
+    ``cfg.first_omegas_until``, else from p(omega)."""
+    if _in_first_omegas(cfg, progress):
+        return rng.choice(np.array(cfg.first_omegas, dtype=float), n)
     if cfg.omega_range is not None:
         return rng.uniform(cfg.omega_range[0], cfg.omega_range[1], n)
     return rng.choice(np.array(cfg.omegas, dtype=float), n)
@@ -110,6 +118,9 @@ def budget_change(old: TrainConfig, new: TrainConfig, at: int) -> dict:
         raise CpgbenchError(f"--timesteps {new.timesteps} at a resume from {at} steps of {old.timesteps} would change "
                             f"the intrinsic ramp's weight ({w_old:.3f} -> {w_new:.3f}); resume with --timesteps "
                             f"{old.timesteps}, or once the ramp has ended")
+    if _in_first_omegas(old, at / old.timesteps) != _in_first_omegas(new, at / new.timesteps):
+        raise CpgbenchError(f"--timesteps {new.timesteps} at a resume from {at} steps of {old.timesteps} would move "
+                            f"the end of the first omegas past this point; resume with --timesteps {old.timesteps}")
     return {"timesteps": at, "field": "timesteps", "from": old.timesteps, "to": new.timesteps}
 
 
@@ -214,6 +225,10 @@ class Trainer:
         self.commits = list(old.get("git_commits", [old["git_commit"]] if "git_commit" in old else []))
 
     # ------------------------------------------------------------------ episode starts
+    def _progress(self) -> float:
+        """The fraction of the run's budget done."""
+        return self.timesteps / self.cfg.timesteps
+
     def _start_segment(self) -> None:
         """Re-seed every env and draw fresh omegas: done at the start and after every checkpoint."""
         n = self.cfg.num_envs
@@ -221,7 +236,7 @@ class Trainer:
         self.rng = np.random.default_rng(seg_seed)
         obs, _ = self.envs.reset(seed=[seg_seed * 16 + i for i in range(n)], options={"rebuild": self.update_i > 0})
         self.nobs = self.norm.obs(obs, update=True)
-        self.omega = sample_omegas(self.cfg, self.rng, n)
+        self.omega = sample_omegas(self.cfg, self.rng, n, self._progress())
         self.has_prev = np.zeros(n)
         self.prev_nobs = np.zeros((n, self.obs_dim))
         self.norm.returns[:] = 0.0
@@ -322,7 +337,7 @@ class Trainer:
         self.prev_nobs = np.where(done[:, None], 0.0, self.nobs)
         self.has_prev = np.where(done, 0.0, 1.0)
         if done.any():
-            self.omega[done] = sample_omegas(self.cfg, self.rng, int(done.sum()))
+            self.omega[done] = sample_omegas(self.cfg, self.rng, int(done.sum()), self._progress())
 
     def _advance_state(self, done: np.ndarray, nobs_next: np.ndarray, clock_next: np.ndarray | None,
                        mu_next: torch.Tensor | None) -> torch.Tensor | None:

@@ -38,6 +38,11 @@ def make_parser() -> argparse.ArgumentParser:
                         f"{' '.join(f'{w:g}' for w in d.omegas)})")
     g.add_argument("--omega-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                    help="continuous uniform p(omega) over [LO, HI]")
+    ap.add_argument("--first-omegas", type=float, nargs="+", default=None, metavar="W",
+                    help="a curriculum: for the first --first-omegas-until of the run each episode draws one of these "
+                         "uniformly instead of p(omega) (each within p(omega)'s bounds; default: off)")
+    ap.add_argument("--first-omegas-until", type=float, default=None, metavar="FRACTION",
+                    help="the fraction of the run in (0, 1] that draws from --first-omegas")
     ap.add_argument("--recipe", choices=SCRIPT_RECIPES, default=DEFAULT_RECIPE,
                     help="thesis: as printed (Table 4.2); clock: the explicit clock, the angular form and the ramped "
                          "intrinsic term; clock-fixed: clock, 2e6 steps, ramp over 15-45 %% of the run, the CVAE "
@@ -113,6 +118,7 @@ def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
 
 
 def config_from_args(a: argparse.Namespace):
+    from cpgbench.errors import CpgbenchError
     from learned.config import table_defaults
     from learned.extensions import ClockDecodeConfig, MirrorConfig
 
@@ -124,6 +130,10 @@ def config_from_args(a: argparse.Namespace):
         over.update(omega_range=tuple(a.omega_range), omegas=())
     elif a.omegas is not None:
         over["omegas"] = tuple(a.omegas)
+    if (a.first_omegas is None) != (a.first_omegas_until is None):
+        raise CpgbenchError("--first-omegas and --first-omegas-until go together")
+    if a.first_omegas is not None:
+        over.update(first_omegas=tuple(a.first_omegas), first_omegas_until=a.first_omegas_until)
     if a.clock_decode is not None:
         over["clock_decode"] = ClockDecodeConfig(coef=a.clock_decode) if a.clock_decode != 0 else None
     if a.mirror is not None:
@@ -137,6 +147,9 @@ def header(cfg, recipe: str, out: str, resume: bool) -> str:
             "angular form (the cycle turns at omega; the CPG's default is the thesis form)")
     dist = (f"U({cfg.omega_range[0]:g}, {cfg.omega_range[1]:g})" if cfg.omega_range is not None
             else "{" + ", ".join(f"{w:g}" for w in cfg.omegas) + "}")
+    if cfg.first_omegas:
+        first = "{" + ", ".join(f"{w:g}" for w in cfg.first_omegas) + "}"
+        dist += f" ({first} for the first {cfg.first_omegas_until:.0%} of the run)"
     what = "plain PPO (MLP)" if cfg.variant == "mlp" else f"PPO + {cfg.variant.upper()}, recipe {recipe}"
     return (f"{what} on {cfg.env_id}, Eq. 2.1 in its {form}\n"
             f"{cfg.timesteps:,} steps, p(omega) = {dist}, seed {cfg.seed}; {'resuming' if resume else 'writing'} {out}")

@@ -700,3 +700,54 @@ def test_a_repeated_omega_is_drawn_as_often_as_it_is_listed():
     sd = math.sqrt(30_000 * (2 / 3) * (1 / 3))
     assert abs(int((draws == 25.0).sum()) - 20_000) < 4 * sd
     assert cfg.omega_bounds == (10.0, 25.0)
+
+
+def test_first_omegas_are_drawn_until_their_fraction_then_p_omega():
+    """The curriculum draws only the first omegas before its fraction of the run and only p(omega) from it on."""
+    cfg = TrainConfig(omegas=(10.0, 15.0, 20.0, 25.0), first_omegas=(20.0, 25.0), first_omegas_until=0.45)
+    rng = np.random.default_rng(0)
+    assert set(np.unique(sample_omegas(cfg, rng, 2_000, progress=0.0))) == {20.0, 25.0}
+    assert set(np.unique(sample_omegas(cfg, rng, 2_000, progress=0.4499))) == {20.0, 25.0}
+    assert set(np.unique(sample_omegas(cfg, rng, 2_000, progress=0.45))) == {10.0, 15.0, 20.0, 25.0}
+    ranged = TrainConfig(omegas=(), omega_range=(10.0, 25.0), first_omegas=(25.0,), first_omegas_until=1.0)
+    assert set(np.unique(sample_omegas(ranged, rng, 100, progress=0.99))) == {25.0}
+    assert TrainConfig.from_dict(cfg.to_dict()) == cfg  # a stored config keeps its curriculum
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(first_omegas=(30.0,), first_omegas_until=0.5), r"first omega 30 lies outside p\(omega\)'s bounds"),
+    (dict(first_omegas=(), first_omegas_until=0.5), "needs the first omegas"),
+    (dict(first_omegas=(20.0,), first_omegas_until=0.0), r"must lie in \(0, 1\]"),
+    (dict(first_omegas=(20.0,), first_omegas_until=1.5), r"must lie in \(0, 1\]"),
+])
+def test_bad_first_omegas_are_one_line_errors(kw, match):
+    with pytest.raises(CpgbenchError, match=match):
+        TrainConfig(omegas=(10.0, 25.0), **kw)
+
+
+def test_a_longer_budget_is_refused_where_it_would_move_the_end_of_the_first_omegas():
+    from learned.trainer import budget_change
+    old = TrainConfig(timesteps=2_000_000, first_omegas=(25.0,), first_omegas_until=0.45)
+    new = TrainConfig(timesteps=3_000_000, first_omegas=(25.0,), first_omegas_until=0.45)
+    with pytest.raises(CpgbenchError, match="would move the end of the first omegas"):
+        budget_change(old, new, 1_000_000)  # past 0.45 of 2e6, before 0.45 of 3e6
+    assert budget_change(old, new, 1_500_000)["to"] == 3_000_000  # past both
+
+
+@pytest.mark.parametrize("done, want", [(0, {25.0}), (1, {10.0, 25.0})])
+def test_a_rollout_draws_its_episodes_omegas_from_the_curriculum(tmp_path, done, want):
+    """Every step of a rollout (episodes cut at 25 steps, so omegas are drawn again within it) is at a first omega
+    before the curriculum's end, at p(omega) after it."""
+    cfg = TrainConfig(variant="cvae", omegas=(10.0, 25.0), first_omegas=(25.0,), first_omegas_until=0.5,
+                      timesteps=2 * 3 * 90, num_envs=3, n_steps=90, minibatches=2, epochs=1, workers=0)
+    from cpgbench.vector import BatchVectorEnv
+    from learned.trainer import Trainer
+
+    tr = Trainer(cfg, str(tmp_path), progress=False)
+    tr.envs.close()
+    tr.envs = BatchVectorEnv(cfg.env_id, cfg.num_envs, workers=0, max_episode_steps=25)
+    tr.timesteps = done * cfg.num_envs * cfg.n_steps  # the start of rollout 1 or 2 of 2
+    tr._start_segment()
+    ro, _ = tr.collect()
+    tr.envs.close()
+    assert set(np.unique(ro.flat()["omega"].numpy())) == want
