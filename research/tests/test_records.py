@@ -333,11 +333,12 @@ def test_the_halfcheetah_slips_are_those_of_the_stored_episodes_and_the_early_ra
 
 
 def _one_failed_hc_run(arm: str, run: str) -> tuple[list[dict], tuple[float, float]]:
-    """research/halfcheetah/seeds: an arm of one run that fails (0 of 1 held-out, none of its 6 candidates passes);
-    its candidates' check rows and their slope range (rounded to 0.01)."""
+    """research/halfcheetah/seeds: a run of ``arm`` that fails (none of its 6 candidates passes, none chosen); its
+    candidates' check rows and their slope range (rounded to 0.01)."""
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
-    a = json.load(open(os.path.join(d, "summary.json")))["arms"][arm]
-    assert (a["passes_heldout"], a["of"]) == (0, 1)
+    assert run in json.load(open(os.path.join(d, "summary.json")))["arms"][arm]["runs"]
+    sel = json.load(open(os.path.join(d, run, "selection.json")))
+    assert sel["chosen"] is None and not sel["passes_heldout"]
     rows = json.load(open(os.path.join(d, run, "check.json")))["runs"]
     assert len(rows) == 6 and not any(r["passes"] for r in rows)
     slopes = [r["tracking"]["slope_vs_cycle"] for r in rows]
@@ -347,8 +348,16 @@ def _one_failed_hc_run(arm: str, run: str) -> tuple[list[dict], tuple[float, flo
 def test_with_beta_3_the_halfcheetah_gait_locks_to_a_third_of_the_clock_above_15():
     """research/halfcheetah/seeds/README.md: beta 3 on seed 2 fails (0 of 6, slopes -0.50 to -0.05), its tracking
     error at the end is the passing runs' (0.09), and its off-cycle episodes at 17.5-25 step at a third of the
-    cycle frequency."""
+    cycle frequency.  On seed 3 it passes (1.720M chosen, held-out worst case 2,056-2,744 at every omega), so the
+    arm is 1 of 2."""
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    a = json.load(open(os.path.join(d, "summary.json")))["arms"]["beta3"]
+    assert (a["passes_heldout"], a["of"]) == (1, 2)
+    sel = json.load(open(os.path.join(d, "hc-cvae-beta3-s3", "selection.json")))
+    assert sel["chosen"] == "hc-cvae-beta3-s3-1.720M" and sel["passes_heldout"]
+    ho = json.load(open(os.path.join(d, "hc-cvae-beta3-s3", "heldout.json")))["runs"][0]["per_omega"]
+    assert (round(min(v["min_progress"] for v in ho.values())), round(max(v["min_progress"] for v in ho.values()))) \
+        == (2056, 2744)
     _, slopes = _one_failed_hc_run("beta3", "hc-cvae-beta3-s2")
     assert slopes == (-0.50, -0.05)
     end = json.load(open(os.path.join(d, "order.json")))["runs"]["hc-cvae-beta3-s2"]["windows"][-1]
