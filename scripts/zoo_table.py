@@ -75,7 +75,7 @@ def row(name: str) -> list[str] | None:
         slope_note = ""
         continuous = False
     else:
-        from learned.config import TrainConfig
+        from learned.config import RECIPE_DEFAULTS, TrainConfig
 
         cfg = TrainConfig.from_stored(json.load(open(os.path.join(d, "config.json")))).to_dict()
         prov = json.load(open(os.path.join(d, "provenance.json")))
@@ -84,6 +84,8 @@ def row(name: str) -> list[str] | None:
             kind += f", policy's encoding at omega {cfg['policy_omega_fixed']:g}"
         if cfg.get("clock_decode"):
             kind += f", clock-decoding gain {cfg['clock_decode']['coef']:g}"
+        if cfg["recipe"] == "clock" and cfg["beta"] != RECIPE_DEFAULTS["clock"]["beta"]:
+            kind += f", beta {cfg['beta']:g}"
         env, form = cfg["env_id"], cfg["oscillator"] if cfg["variant"] != "mlp" else "—"
         p_omega = _p_omega(cfg) if cfg["variant"] != "mlp" else "—"
         budget = f"{prov['timesteps'] / 1e6:.2f}M steps, seed {cfg['seed']}"
