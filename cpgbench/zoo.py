@@ -82,7 +82,8 @@ def _what(family: str, cfg: dict) -> str:
         return f"MLP PPO, {cfg['timesteps'] / 1e6:.2g}M steps"
     p = (f"U({cfg['omega_range'][0]:g}, {cfg['omega_range'][1]:g})" if cfg.get("omega_range")
          else "{" + ", ".join(f"{w:g}" for w in cfg["omegas"]) + "}")
-    beta = f", beta {cfg['beta']:g}" if "beta" in cfg else ""
+    # the clock recipe's beta weighs its normalized term (the thesis's weighs the raw one: not comparable)
+    beta = f", beta {cfg['beta']:g}" if cfg.get("recipe") == "clock" else ""
     return f"{cfg['variant'].upper()}, p(omega) {p}{beta}, {cfg['timesteps'] / 1e6:.2g}M steps"
 
 

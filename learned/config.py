@@ -67,7 +67,8 @@ class TrainConfig:
     omegas: tuple[float, ...] = (10.0, 25.0)  # discrete p(omega), one entry per episode; empty with omega_range
     omega_range: tuple[float, float] | None = None  # continuous uniform p(omega)
     # a curriculum over omega: for the first `first_omegas_until` fraction of the run each episode draws one entry of
-    # `first_omegas` uniformly instead of p(omega); each lies within p(omega)'s bounds.  () = off (the default)
+    # `first_omegas` uniformly instead of p(omega); each is one of p(omega)'s values (in its range for a continuous
+    # p(omega)).  () = off (the default)
     first_omegas: tuple[float, ...] = ()
     first_omegas_until: float = 0.0
     timesteps: int = 3_000_000
@@ -177,17 +178,31 @@ class TrainConfig:
             raise CpgbenchError("the omega list is empty: give --omegas or --omega-range")
         else:
             [check_omega(w) for w in self.omegas]
-        if not self.first_omegas and self.first_omegas_until == 0.0:
+        self._check_first_omegas()
+
+    def _check_first_omegas(self) -> None:
+        """The curriculum: first omegas drawn from p(omega)'s support (a discrete p(omega)'s values, a continuous
+        one's range, so that the checks' trained omegas stay p(omega)'s), for a fraction in (0, 1] of the run."""
+        until = self.first_omegas_until
+        if isinstance(until, bool) or not isinstance(until, (int, float)) or not math.isfinite(until):
+            raise CpgbenchError(f"the first omegas' fraction of the run must be a number in (0, 1], got {until!r}")
+        if not self.first_omegas and until == 0.0:
             return
         if not self.first_omegas:
             raise CpgbenchError("a first-omegas fraction needs the first omegas (--first-omegas)")
-        if not (isinstance(self.first_omegas_until, (int, float)) and 0.0 < self.first_omegas_until <= 1.0):
-            raise CpgbenchError(f"the first omegas' fraction of the run must lie in (0, 1], got "
-                                f"{self.first_omegas_until!r}")
-        lo, hi = self.omega_bounds
+        if not 0.0 < until <= 1.0:
+            raise CpgbenchError(f"the first omegas' fraction of the run must lie in (0, 1], got {until!r}")
         for w in self.first_omegas:
-            if not lo <= check_omega(w) <= hi:
-                raise CpgbenchError(f"first omega {w:g} lies outside p(omega)'s bounds [{lo:g}, {hi:g}]")
+            if isinstance(w, bool) or not isinstance(w, (int, float)):
+                raise CpgbenchError(f"first omegas must be numbers, got {w!r}")
+            check_omega(w)
+            if self.omega_range is not None:
+                lo, hi = self.omega_bounds
+                if not lo <= w <= hi:
+                    raise CpgbenchError(f"first omega {w:g} lies outside p(omega)'s range [{lo:g}, {hi:g}]")
+            elif w not in self.omegas:
+                raise CpgbenchError(f"first omega {w:g} is not one of p(omega)'s values "
+                                    f"{{{', '.join(f'{v:g}' for v in self.omegas)}}}")
 
     def _check_policy_omega(self) -> None:
         if not (math.isfinite(self.policy_omega_fixed) and self.policy_omega_fixed >= 0.0):

@@ -111,8 +111,11 @@ def check_keep_every(keep_every: int, checkpoint_every: int) -> int:
 
 def budget_change(old: TrainConfig, new: TrainConfig, at: int) -> dict:
     """The record of a resume at ``at`` steps that changes the run's budget (``--timesteps``) from ``old``'s to
-    ``new``'s, refused where the intrinsic ramp's weight (a fraction of the budget) would jump there.  A budget that
-    changes after the ramp has ended keeps every later weight at 1."""
+    ``new``'s, refused where the intrinsic ramp's weight (a fraction of the budget) would jump there, or where the
+    curriculum over omega (``first_omegas``, also a fraction) would end on one side of it under one budget and on the
+    other under the other.  A budget that changes after the ramp has ended keeps every later weight at 1; one that
+    changes before the ramp has begun, or inside the curriculum under both budgets, moves their ends (in steps) with
+    the budget."""
     w_old, w_new = intrinsic_weight(old, at / old.timesteps), intrinsic_weight(new, at / new.timesteps)
     if abs(w_old - w_new) > 1e-9:
         raise CpgbenchError(f"--timesteps {new.timesteps} at a resume from {at} steps of {old.timesteps} would change "
@@ -210,6 +213,7 @@ class Trainer:
         self.changes = list(ck.get("config_changes", []))
         old_cfg = ck["config_obj"]
         if old_cfg.timesteps != self.cfg.timesteps:  # another budget: recorded, refused where the ramp would jump
+            # or the curriculum's end would cross the resume point
             self.changes.append(budget_change(old_cfg, self.cfg, ck["timesteps"]))
         try:
             self.agent.load_state_dict(ck["model"])

@@ -40,7 +40,7 @@ def make_parser() -> argparse.ArgumentParser:
                    help="continuous uniform p(omega) over [LO, HI]")
     ap.add_argument("--first-omegas", type=float, nargs="+", default=None, metavar="W",
                     help="a curriculum: for the first --first-omegas-until of the run each episode draws one of these "
-                         "uniformly instead of p(omega) (each within p(omega)'s bounds; default: off)")
+                         "uniformly instead of p(omega) (each one of p(omega)'s values, or in its range; default: off)")
     ap.add_argument("--first-omegas-until", type=float, default=None, metavar="FRACTION",
                     help="the fraction of the run in (0, 1] that draws from --first-omegas")
     ap.add_argument("--recipe", choices=SCRIPT_RECIPES, default=DEFAULT_RECIPE,
@@ -114,7 +114,8 @@ def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
     ap.add_argument("--out", default=None, help="the run's folder (default: runs/<env>-<variant>-s<seed>)")
     ap.add_argument("--resume", action="store_true",
                     help="continue OUT/checkpoint.pt; a new --timesteps extends the budget (recorded in "
-                         "config_changes; refused where the intrinsic ramp's weight would jump)")
+                         "config_changes; refused where the intrinsic ramp's weight would jump or the --first-omegas "
+                         "curriculum's end would cross the resume point)")
 
 
 def config_from_args(a: argparse.Namespace):

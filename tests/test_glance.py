@@ -54,3 +54,14 @@ def test_the_slope_column_is_the_slope_the_bar_judges(tmp_path):
     half, below = glance(os.path.join(zoo, "half")), glance(os.path.join(zoo, "below"))
     assert abs(half.slope - 0.51) < 1e-9 and half.modulates
     assert abs(below.slope - 0.49) < 1e-9 and not below.modulates
+
+
+def test_what_an_entry_is_names_the_clock_recipes_beta_only():
+    """The clock recipe's beta weighs its normalized term and is part of what a learned entry is; the thesis's
+    weighs the raw term (Table 4.2's 10 or 2.5), not comparable, so it is left out."""
+    from cpgbench.zoo import _what
+
+    clock = {"variant": "cvae", "recipe": "clock", "beta": 3.0, "omegas": [10.0, 25.0], "timesteps": 1_720_320}
+    assert _what("learned family", clock) == "CVAE, p(omega) {10, 25}, beta 3, 1.7M steps"
+    thesis = {**clock, "recipe": "thesis", "beta": 10.0, "timesteps": 3_000_000}
+    assert _what("learned family", thesis) == "CVAE, p(omega) {10, 25}, 3M steps"

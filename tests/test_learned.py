@@ -711,18 +711,41 @@ def test_first_omegas_are_drawn_until_their_fraction_then_p_omega():
     assert set(np.unique(sample_omegas(cfg, rng, 2_000, progress=0.45))) == {10.0, 15.0, 20.0, 25.0}
     ranged = TrainConfig(omegas=(), omega_range=(10.0, 25.0), first_omegas=(25.0,), first_omegas_until=1.0)
     assert set(np.unique(sample_omegas(ranged, rng, 100, progress=0.99))) == {25.0}
-    assert TrainConfig.from_dict(cfg.to_dict()) == cfg  # a stored config keeps its curriculum
+    stored = json.loads(json.dumps(cfg.to_dict()))  # as config.json holds it: lists
+    assert TrainConfig.from_dict(stored) == cfg and TrainConfig.from_dict(stored).first_omegas == (20.0, 25.0)
 
 
 @pytest.mark.parametrize("kw, match", [
-    (dict(first_omegas=(30.0,), first_omegas_until=0.5), r"first omega 30 lies outside p\(omega\)'s bounds"),
+    (dict(first_omegas=(20.0,), first_omegas_until=0.5),
+     r"first omega 20 is not one of p\(omega\)'s values \{10, 25\}"),
+    (dict(omegas=(), omega_range=(10.0, 25.0), first_omegas=(30.0,), first_omegas_until=0.5),
+     r"first omega 30 lies outside p\(omega\)'s range \[10, 25\]"),
     (dict(first_omegas=(), first_omegas_until=0.5), "needs the first omegas"),
-    (dict(first_omegas=(20.0,), first_omegas_until=0.0), r"must lie in \(0, 1\]"),
-    (dict(first_omegas=(20.0,), first_omegas_until=1.5), r"must lie in \(0, 1\]"),
+    (dict(first_omegas=(25.0,), first_omegas_until=0.0), r"must lie in \(0, 1\]"),
+    (dict(first_omegas=(25.0,), first_omegas_until=1.5), r"must lie in \(0, 1\]"),
+    (dict(first_omegas=(25.0,), first_omegas_until=True), r"must be a number in \(0, 1\], got True"),
+    (dict(first_omegas=(25.0,), first_omegas_until=math.nan), r"must be a number in \(0, 1\], got nan"),
+    (dict(first_omegas=("25",), first_omegas_until=0.5), "first omegas must be numbers, got '25'"),
+    (dict(first_omegas=(True,), first_omegas_until=0.5), "first omegas must be numbers, got True"),
 ])
 def test_bad_first_omegas_are_one_line_errors(kw, match):
     with pytest.raises(CpgbenchError, match=match):
-        TrainConfig(omegas=(10.0, 25.0), **kw)
+        TrainConfig(**{"omegas": (10.0, 25.0), **kw})
+
+
+def test_the_curriculum_flags_go_together_and_the_header_names_the_curriculum():
+    from clirun import run_script
+
+    p = run_script("train_learned", "--first-omegas", "25", "--out", "unused")
+    assert p.returncode == 2 and "--first-omegas and --first-omegas-until go together" in p.stderr
+    assert "Traceback" not in p.stderr
+    from cpgbench_scripts import train_learned as mod
+
+    cfg = mod.config_from_args(mod.make_parser().parse_args(["--first-omegas", "20", "25", "--first-omegas-until",
+                                                             "0.45"]))
+    assert (cfg.omegas, cfg.first_omegas, cfg.first_omegas_until) == ((10.0, 15.0, 20.0, 25.0), (20.0, 25.0), 0.45)
+    assert "p(omega) = {10, 15, 20, 25} ({20, 25} for the first 45% of the run)" in mod.header(cfg, "clock-gain4",
+                                                                                              "runs/x", False)
 
 
 def test_a_longer_budget_is_refused_where_it_would_move_the_end_of_the_first_omegas():
