@@ -412,3 +412,17 @@ def test_the_mirror_arm_numbers_the_readme_quotes():
     for run, cells in quoted.items():
         b = fm[run]["between"]
         assert (b["walks"]["cells"], b["fails"]["cells"], b["fails"]["modes"]["veered"]) == cells, run
+
+
+def test_the_top_first_curriculum_passes_on_seed_2():
+    """research/halfcheetah/seeds/README.md: omegas 20 and 25 first, on seed 2 (the seed every other fix failed on),
+    passes held-out: 1.720M chosen, worst case 1,814-2,345 at every omega, on the cycle in 120 of 126 episodes."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    a = json.load(open(os.path.join(d, "summary.json")))["arms"]["top-first"]
+    assert (a["passes_heldout"], a["of"]) == (1, 1)
+    sel = json.load(open(os.path.join(d, "hc-cvae-first-s2", "selection.json")))
+    assert sel["chosen"] == "hc-cvae-first-s2-1.720M" and sel["passes_heldout"]
+    assert sel["configs"] and all(c["first_omegas"] == [20.0, 25.0] for c in sel["configs"].values())
+    ho = json.load(open(os.path.join(d, "hc-cvae-first-s2", "heldout.json")))["runs"][0]["per_omega"]
+    assert (round(min(v["min_progress"] for v in ho.values())), round(max(v["min_progress"] for v in ho.values()))) \
+        == (1814, 2345)
