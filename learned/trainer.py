@@ -259,7 +259,7 @@ class Trainer:
         """One rollout of ``n_steps`` steps per env, and what it logs."""
         cfg = self.cfg
         buf = RolloutBuffer(cfg.n_steps, cfg.num_envs, self.obs_dim, self.act_dim, clock=self.clock is not None)
-        weight = intrinsic_weight(cfg, self.timesteps / cfg.timesteps)
+        weight = intrinsic_weight(cfg, self._progress())
         sums = {"intrinsic": 0.0, "tracking_error": 0.0}
         # the encoder mean of the current observation: computed once per step and reused as the next step's mu_t
         # (the intrinsic reward's mu_{t+1} is the same encoding wherever no episode ended)
