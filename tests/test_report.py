@@ -3,6 +3,7 @@ controller in every figure, and a rebuild from the stored files that reproduces 
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -346,6 +347,14 @@ def test_the_zoo_claims_quote_the_stored_report():
     want = f"[hc-cvae-default](hc-cvae-default/) {lp} W per unit and CoT {lc} against {cp} and {cc} for the bound"
     assert want in row
     assert c["verdict"] == "supported" and "HalfCheetah: supported for the default procedure's CVAE" in row
+    b = next(c for c in hc["claims"] if c["learned"] == "hc-cvae-beta3" and "power_per_progress" in c)
+    assert b["verdict"] == "not supported" and "not for the beta-3 CVAE" in row
+    assert f"uses more: {fmt_num(b['power_per_progress'][0])} and {fmt_num(b['cost_of_transport'][0])}" in row
+    prog = {n: np.mean([float(r["progress_return"]) for r in csv.DictReader(
+        open(os.path.join(ROOT, "zoo", "report-halfcheetah", f"eval_{n}.csv")))])
+        for n in ("hc-cvae-beta3", "cpg-halfcheetah-thesis")}
+    assert (f"(progress return {fmt_num(prog['hc-cvae-beta3'])} against the CPG's "
+            f"{fmt_num(prog['cpg-halfcheetah-thesis'])})") in row
 
 
 def test_gait_diagram_limbs_say_where_each_foot_is():
