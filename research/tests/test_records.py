@@ -417,13 +417,40 @@ def test_the_mirror_arm_numbers_the_readme_quotes():
 
 def test_the_top_first_curriculum_passes_on_seed_2():
     """research/halfcheetah/seeds/README.md: omegas 20 and 25 first, on seed 2 (the seed every other fix failed on),
-    passes held-out: 1.720M chosen, worst case 1,814-2,345 at every omega, on the cycle in 120 of 126 episodes."""
+    passes held-out: 1.720M chosen, worst case 1,814-2,345 at every omega, on the cycle in 120 of 126 episodes.
+    On seed 1 it fails (0 of 6 candidates), so the arm is 1 of 2."""
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     a = json.load(open(os.path.join(d, "summary.json")))["arms"]["top-first"]
-    assert (a["passes_heldout"], a["of"]) == (1, 1)
+    assert (a["passes_heldout"], a["of"]) == (1, 2)
+    s1 = json.load(open(os.path.join(d, "hc-cvae-first-s1", "selection.json")))
+    assert s1["chosen"] is None and not s1["passes_heldout"]
     sel = json.load(open(os.path.join(d, "hc-cvae-first-s2", "selection.json")))
     assert sel["chosen"] == "hc-cvae-first-s2-1.720M" and sel["passes_heldout"]
     assert sel["configs"] and all(c["first_omegas"] == [20.0, 25.0] for c in sel["configs"].values())
     ho = json.load(open(os.path.join(d, "hc-cvae-first-s2", "heldout.json")))["runs"][0]["per_omega"]
     assert (round(min(v["min_progress"] for v in ho.values())), round(max(v["min_progress"] for v in ho.values()))) \
         == (1814, 2345)
+
+
+def test_the_slow_gait_formed_inside_the_curriculum_on_seed_1():
+    """research/halfcheetah/seeds/README.md, seed 1 with the curriculum: at 0.49M steps, when p(omega) was {20, 25}
+    alone, its gait stepped at 6.7-7.7 rad/s at every omega (a third of the cycle at 25), while seed 2's stepped at
+    the cycle at 15-25; the table quotes the observed frequencies of curriculum-mid/."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds", "curriculum-mid")
+
+    def observed(seed, at):
+        with open(os.path.join(d, f"eval_hc-cvae-first-s{seed}-{at}.csv")) as f:
+            rows = list(csv.DictReader(f))
+        by_seed = sorted(rows, key=lambda r: int(r["seed"]))  # reset seeds 0, 1 in the README's order
+        return {float(r["omega"]): [float(x["observed_omega"]) for x in by_seed if x["omega"] == r["omega"]]
+                for r in rows}, {float(r["omega"]): float(r["cycle_omega"]) for r in rows}
+
+    slow, cycle = observed(1, "0.491M")
+    assert all(6.5 < f < 8.0 for fs in slow.values() for f in fs)
+    locked, _ = observed(2, "0.491M")
+    assert all(abs(f - cycle[w]) / cycle[w] < 0.1 for w in (15.0, 20.0, 25.0) for f in locked[w])
+    readme = open(os.path.join(RESEARCH, "halfcheetah", "seeds", "README.md")).read()
+    for seed, at in ((1, "0.491M"), (1, "0.860M"), (2, "0.491M"), (2, "0.860M")):
+        obs, _ = observed(seed, at)
+        row = " / ".join(", ".join(f"{f:.1f}" for f in obs[w]) for w in sorted(obs))
+        assert f"| seed {seed}, {at[:4]}M | {row} | " in readme, (seed, at, row)
