@@ -454,3 +454,31 @@ def test_the_slow_gait_formed_inside_the_curriculum_on_seed_1():
         obs, _ = observed(seed, at)
         row = " / ".join(", ".join(f"{f:.1f}" for f in obs[w]) for w in sorted(obs))
         assert f"| seed {seed}, {at[:4]}M | {row} | " in readme, (seed, at, row)
+
+
+def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
+    """research/halfcheetah/seeds/README.md, when the outcome is decided: re-derived from the stored early-check
+    CSVs and each run's selection.json, the 4 runs on the cycle at omega 20 and 25 at 0.86M all pass held-out and
+    the 9 off it all fail (Fisher's exact p = 0.0014); at 0.49M 2 / 0 and 2 / 9 (p = 0.077)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("early_check",
+                                                  os.path.join(RESEARCH, "halfcheetah", "early_check.py"))
+    ec = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ec)
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    stored = json.load(open(os.path.join(d, "early-check", "early_check.json")))
+    runs = {r["run"] for r in stored["rows"]}
+    assert runs == {os.path.basename(os.path.dirname(p)) for p, _ in _stored_selections("halfcheetah/seeds")
+                    if os.path.basename(os.path.dirname(p)).startswith("hc-cvae-")
+                    and not os.path.basename(os.path.dirname(p)).endswith("-mid")}  # every run, none left out
+    for r in stored["rows"]:
+        ev = ec.read_eval(os.path.join(d, "early-check", f"eval_{r['run']}-{r['at']}.csv"))
+        assert ec.on_top_cycle(ev) == r["on_top_cycle"], r["run"]
+        assert json.load(open(os.path.join(d, r["run"], "selection.json")))["passes_heldout"] == r["passes_heldout"]
+    got = {at: ec.agreement([r for r in stored["rows"] if r["at"] == at]) for at in ("0.491M", "0.860M")}
+    assert got["0.860M"] == {"on_pass": 4, "on_fail": 0, "off_pass": 0, "off_fail": 9}
+    assert got["0.491M"] == {"on_pass": 2, "on_fail": 0, "off_pass": 2, "off_fail": 9}
+    assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
+    assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
+    assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
