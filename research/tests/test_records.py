@@ -94,6 +94,8 @@ def test_the_stored_scoreboard_counts_the_stored_selections():
     assert (gain["passes_heldout"], gain["of"]) == (1, 3) and gain["runs"][1].endswith("ant-cvae-gain-s13")
     default = board["arms"]["default, 2e6 (seeds 3-13)"]
     assert (default["passes_heldout"], default["of"]) == (7, 11)  # 7 of 11 seeds
+    mirror = board["arms"]["clock-gain + mirror 1, 2e6"]
+    assert (mirror["passes_heldout"], mirror["of"]) == (3, 5)
     four = board["arms"]["clock-gain, 4-value p(omega), 2e6"]
     assert (four["passes_heldout"], four["of"]) == (4, 4) and round(four["ci95"][0], 2) == 0.40
 
@@ -391,25 +393,28 @@ def test_the_mirror_arm_numbers_the_readme_quotes():
     6 candidates (0 of 6 each without) and fail held-out (seed 10 at omega 10, reset seed 5, turned past pi/2); none
     of their failing stage-1 cells between the trained omegas veers (2 of 5 and 11 of 11 without).  Seed 13 passes
     held-out with the term and without it; two of its three failing cells between veer (none fails without).
-    Seed 11, with the term only, passes both stages at all 6 candidates and held-out (1.843M)."""
+    Seed 11, with the term only, passes both stages at all 6 candidates and held-out (1.843M); seed 12 at its last
+    3 and held-out (1.999M), its 4 failing cells between the trained omegas none veering: 3 of 5 in all."""
     d = os.path.join(RESEARCH, "two-value-bound", "mirror-2e6")
     s = json.load(open(os.path.join(d, "summary.json")))
     arm = s["arms"]["clock-gain + mirror 1, 2-value"]
     assert arm["of"] >= 2
     chosen = {9: ("ant-cvae-mirror-s9-1.720M", False), 10: ("ant-cvae-mirror-s10-1.966M", False),
-              13: ("ant-cvae-mirror-s13-1.966M", True), 11: ("ant-cvae-mirror-s11-1.843M", True)}
+              13: ("ant-cvae-mirror-s13-1.966M", True), 11: ("ant-cvae-mirror-s11-1.843M", True),
+              12: ("ant-cvae-mirror-s12-1.999M", True)}
     for seed, (label, passes) in chosen.items():
         sel = json.load(open(os.path.join(d, f"ant-cvae-mirror-s{seed}", "selection.json")))
         assert sel["chosen"] == label and sel["passes_heldout"] == passes
     assert s["arms"]["clock-gain, 2-value, seeds 9, 10, 13"]["passes_heldout"] == 1
-    assert (arm["passes_heldout"], arm["of"]) == (2, 4)
+    assert (arm["passes_heldout"], arm["of"]) == (3, 5) and [round(100 * x) for x in arm["ci95"]] == [15, 95]
     with open(os.path.join(d, "ant-cvae-mirror-s10", "eval_ant-cvae-mirror-s10-1.966M-ho.csv")) as f:
         bad = [r for r in csv.DictReader(f) if float(r["progress_return"]) < 500]
     assert [(float(r["omega"]), int(r["seed"])) for r in bad] == [(10.0, 5)] and abs(float(bad[0]["net_turn"])) > 1.57
     fm = s["failure_modes"]
     quoted = {"ant-cvae-mirror-s9": (10, 2, 0), "ant-cvae-gain-s9": (7, 5, 2),
               "ant-cvae-mirror-s10": (11, 1, 0), "ant-cvae-gain-s10": (1, 11, 11),
-              "ant-cvae-mirror-s13": (9, 3, 2), "ant-cvae-gain-s13": (12, 0, 0), "ant-cvae-mirror-s11": (12, 0, 0)}
+              "ant-cvae-mirror-s13": (9, 3, 2), "ant-cvae-gain-s13": (12, 0, 0), "ant-cvae-mirror-s11": (12, 0, 0),
+              "ant-cvae-mirror-s12": (8, 4, 0)}
     for run, cells in quoted.items():
         b = fm[run]["between"]
         assert (b["walks"]["cells"], b["fails"]["cells"], b["fails"]["modes"]["veered"]) == cells, run
