@@ -4,7 +4,8 @@ training checkpoints (``eval_<run>-<steps>.csv``, `scripts/evaluate.py` at omega
 stored selection (``<selections>/<run>/selection.json``: passes held-out or not), per run and checkpoint: the
 observed gait frequency at each omega, and whether the episodes at the top trained omegas (20 and 25) step at the
 oscillator's cycle (observed within 10 % of the cycle frequency); then, per checkpoint, how well that early sign
-matches the held-out verdict at the end.  Writes OUT.md and OUT.json.
+matches the held-out verdict at the end.  A run with no stored selection yet (still training) is listed with its
+early sign as a prediction and left out of the counts.  Writes OUT.md and OUT.json.
 
   python research/halfcheetah/early_check.py --evals research/halfcheetah/seeds/early-check \
       --selections research/halfcheetah/seeds --out research/halfcheetah/seeds/early-check/early_check
@@ -43,7 +44,8 @@ def agreement(rows: list[dict]) -> dict:
     """Counts of the early sign against the verdict: on the cycle and passes, on and fails, off and passes..."""
     n = {"on_pass": 0, "on_fail": 0, "off_pass": 0, "off_fail": 0}
     for r in rows:
-        n[("on" if r["on_top_cycle"] else "off") + ("_pass" if r["passes_heldout"] else "_fail")] += 1
+        if r["passes_heldout"] is not None:  # judged
+            n[("on" if r["on_top_cycle"] else "off") + ("_pass" if r["passes_heldout"] else "_fail")] += 1
     return n
 
 
@@ -74,8 +76,11 @@ def main(argv=None) -> None:
         if not m:
             continue
         run, at = m.groups()
-        with open(os.path.join(a.selections, run, "selection.json")) as f:
-            passes = bool(json.load(f)["passes_heldout"])
+        sel = os.path.join(a.selections, run, "selection.json")
+        passes = None  # not judged yet
+        if os.path.exists(sel):
+            with open(sel) as f:
+                passes = bool(json.load(f)["passes_heldout"])
         ev = read_eval(path)
         rows.append({"run": run, "at": at, "observed": {f"{w:g}": [o for o, _ in ev[w]] for w in ev},
                      "cycle": {f"{w:g}": ev[w][0][1] for w in ev}, "on_top_cycle": on_top_cycle(ev),
@@ -103,7 +108,8 @@ def main(argv=None) -> None:
                       [" / ".join(", ".join(f"{o:.1f}" for o in r["observed"][f"{w:g}"]) for w in omegas),
                        "yes" if r["on_top_cycle"] else "no"])
         passes = next(r["passes_heldout"] for r in rows if r["run"] == run)
-        md.append(f"| {run} | " + " | ".join(cells) + f" | {'yes' if passes else 'no'} |")
+        verdict = "not judged yet (training)" if passes is None else "yes" if passes else "no"
+        md.append(f"| {run} | " + " | ".join(cells) + f" | {verdict} |")
     md += ["", "| checkpoint | top on cycle: passes / fails | off the cycle: passes / fails | Fisher's exact p "
            "(two-sided) |", "|---|---|---|---|"]
     md += [f"| {at} | {n['on_pass']} / {n['on_fail']} | {n['off_pass']} / {n['off_fail']} | {n['fisher_p']:.4f} |"

@@ -473,14 +473,15 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     spec.loader.exec_module(ec)
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     stored = json.load(open(os.path.join(d, "early-check", "early_check.json")))
-    runs = {r["run"] for r in stored["rows"]}
+    runs = {r["run"] for r in stored["rows"] if r["passes_heldout"] is not None}
     assert runs == {os.path.basename(os.path.dirname(p)) for p, _ in _stored_selections("halfcheetah/seeds")
                     if os.path.basename(os.path.dirname(p)).startswith("hc-cvae-")
                     and not os.path.basename(os.path.dirname(p)).endswith("-mid")}  # every run, none left out
     for r in stored["rows"]:
         ev = ec.read_eval(os.path.join(d, "early-check", f"eval_{r['run']}-{r['at']}.csv"))
         assert ec.on_top_cycle(ev) == r["on_top_cycle"], r["run"]
-        assert json.load(open(os.path.join(d, r["run"], "selection.json")))["passes_heldout"] == r["passes_heldout"]
+        sel = os.path.join(d, r["run"], "selection.json")
+        assert (json.load(open(sel))["passes_heldout"] if os.path.exists(sel) else None) == r["passes_heldout"]
     got = {at: ec.agreement([r for r in stored["rows"] if r["at"] == at]) for at in ("0.491M", "0.860M")}
     assert got["0.860M"] == {"on_pass": 4, "on_fail": 0, "off_pass": 0, "off_fail": 9}
     assert got["0.491M"] == {"on_pass": 2, "on_fail": 0, "off_pass": 2, "off_fail": 9}
