@@ -423,12 +423,13 @@ def test_the_mirror_arm_numbers_the_readme_quotes():
 def test_the_top_first_curriculum_passes_on_seed_2():
     """research/halfcheetah/seeds/README.md: omegas 20 and 25 first, on seed 2 (the seed every other fix failed on),
     passes held-out: 1.720M chosen, worst case 1,814-2,345 at every omega, on the cycle in 120 of 126 episodes.
-    On seed 1 it fails (0 of 6 candidates), so the arm is 1 of 2."""
+    On seeds 1 and 3 it fails (0 of 6 candidates each), so the arm is 1 of 3."""
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     a = json.load(open(os.path.join(d, "summary.json")))["arms"]["top-first"]
-    assert (a["passes_heldout"], a["of"]) == (1, 2)
-    s1 = json.load(open(os.path.join(d, "hc-cvae-first-s1", "selection.json")))
-    assert s1["chosen"] is None and not s1["passes_heldout"]
+    assert (a["passes_heldout"], a["of"]) == (1, 3)
+    for seed in (1, 3):
+        failed = json.load(open(os.path.join(d, f"hc-cvae-first-s{seed}", "selection.json")))
+        assert failed["chosen"] is None and not failed["passes_heldout"]
     sel = json.load(open(os.path.join(d, "hc-cvae-first-s2", "selection.json")))
     assert sel["chosen"] == "hc-cvae-first-s2-1.720M" and sel["passes_heldout"]
     assert sel["configs"] and all(c["first_omegas"] == [20.0, 25.0] for c in sel["configs"].values())
@@ -483,8 +484,10 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
         sel = os.path.join(d, r["run"], "selection.json")
         assert (json.load(open(sel))["passes_heldout"] if os.path.exists(sel) else None) == r["passes_heldout"]
     got = {at: ec.agreement([r for r in stored["rows"] if r["at"] == at]) for at in ("0.491M", "0.860M")}
-    assert got["0.860M"] == {"on_pass": 4, "on_fail": 0, "off_pass": 0, "off_fail": 9}
-    assert got["0.491M"] == {"on_pass": 2, "on_fail": 0, "off_pass": 2, "off_fail": 9}
+    assert got["0.860M"] == {"on_pass": 4, "on_fail": 0, "off_pass": 0, "off_fail": 10}  # with hc-cvae-first-s3,
+    assert got["0.491M"] == {"on_pass": 2, "on_fail": 0, "off_pass": 2, "off_fail": 10}  # predicted before judged
+    first_s3 = [r for r in stored["rows"] if r["run"] == "hc-cvae-first-s3" and r["at"] == "0.860M"]
+    assert len(first_s3) == 1 and not first_s3[0]["on_top_cycle"] and first_s3[0]["passes_heldout"] is False
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
