@@ -4,7 +4,7 @@ training checkpoints (``eval_<run>-<steps>.csv``, `scripts/evaluate.py` at omega
 stored selection (``<selections>/<run>/selection.json``: passes held-out or not), per run and checkpoint: the
 observed gait frequency at each omega, and whether the episodes at the top trained omegas (20 and 25) step at the
 oscillator's cycle (observed within 10 % of the cycle frequency); then, per checkpoint, how well that early sign
-matches the held-out verdict at the end.  A run with no stored selection yet (still training) is listed with its
+matches the held-out verdict at the end.  A run with no stored selection yet (not trained to the end or not selected) is listed with its
 early sign as a prediction and left out of the counts.  Writes OUT.md and OUT.json.
 
   python research/halfcheetah/early_check.py --evals research/halfcheetah/seeds/early-check \
@@ -108,7 +108,7 @@ def main(argv=None) -> None:
                       [" / ".join(", ".join(f"{o:.1f}" for o in r["observed"][f"{w:g}"]) for w in omegas),
                        "yes" if r["on_top_cycle"] else "no"])
         passes = next(r["passes_heldout"] for r in rows if r["run"] == run)
-        verdict = "not judged yet (training)" if passes is None else "yes" if passes else "no"
+        verdict = "not judged yet" if passes is None else "yes" if passes else "no"
         md.append(f"| {run} | " + " | ".join(cells) + f" | {verdict} |")
     md += ["", "| checkpoint | top on cycle: passes / fails | off the cycle: passes / fails | Fisher's exact p "
            "(two-sided) |", "|---|---|---|---|"]
