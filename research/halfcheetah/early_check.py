@@ -4,8 +4,8 @@ training checkpoints (``eval_<run>-<steps>.csv``, `scripts/evaluate.py` at omega
 stored selection (``<selections>/<run>/selection.json``: passes held-out or not), per run and checkpoint: the
 observed gait frequency at each omega, and whether the episodes at the top trained omegas (20 and 25) step at the
 oscillator's cycle (observed within 10 % of the cycle frequency); then, per checkpoint, how well that early sign
-matches the held-out verdict at the end.  A run with no stored selection yet (not trained to the end or not selected) is listed with its
-early sign as a prediction and left out of the counts.  Writes OUT.md and OUT.json.
+matches the held-out verdict at the end.  A run with no stored selection yet (not trained to the end or not
+selected) is listed with its early sign as a prediction and left out of the counts.  Writes OUT.md and OUT.json.
 
   python research/halfcheetah/early_check.py --evals research/halfcheetah/seeds/early-check \
       --selections research/halfcheetah/seeds --out research/halfcheetah/seeds/early-check/early_check
