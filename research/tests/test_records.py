@@ -350,11 +350,11 @@ def _one_failed_hc_run(arm: str, run: str) -> tuple[list[dict], tuple[float, flo
 def test_with_beta_3_the_halfcheetah_gait_locks_to_a_third_of_the_clock_above_15():
     """research/halfcheetah/seeds/README.md: beta 3 on seed 2 fails (0 of 6, slopes -0.50 to -0.05), its tracking
     error at the end is the passing runs' (0.09), and its off-cycle episodes at 17.5-25 step at a third of the
-    cycle frequency.  On seed 3 it passes (1.720M chosen, held-out worst case 2,056-2,744 at every omega), so the
-    arm is 1 of 2."""
+    cycle frequency.  On seed 3 it passes (1.720M chosen, held-out worst case 2,056-2,744 at every omega); on
+    seed 1 it fails, so the arm is 1 of 3."""
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     a = json.load(open(os.path.join(d, "summary.json")))["arms"]["beta3"]
-    assert (a["passes_heldout"], a["of"]) == (1, 2)
+    assert (a["passes_heldout"], a["of"]) == (1, 3)
     sel = json.load(open(os.path.join(d, "hc-cvae-beta3-s3", "selection.json")))
     assert sel["chosen"] == "hc-cvae-beta3-s3-1.720M" and sel["passes_heldout"]
     ho = json.load(open(os.path.join(d, "hc-cvae-beta3-s3", "heldout.json")))["runs"][0]["per_omega"]
@@ -367,6 +367,27 @@ def test_with_beta_3_the_halfcheetah_gait_locks_to_a_third_of_the_clock_above_15
     off = json.load(open(os.path.join(d, "slips.json")))["runs"]["hc-cvae-beta3-s2"]
     for w in ("17.5", "20", "22.5", "25"):
         assert abs(off[w]["off_observed_median"] / (off[w]["cycle"] / 3) - 1) < 0.02, w
+
+
+def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly_to_walk():
+    """research/halfcheetah/seeds/README.md: beta 3 on seed 1 fails (0 of 6), yet 5 of its 6 candidates step at the
+    cycle monotonically (slopes 0.99-1.00, the sixth 0.92) and 83 of its 84 episodes are on the cycle; each
+    candidate's worst case at omega 10-25 is 102-461, below the walk bar; training progress per episode 163 / 400 /
+    471 and 590 at 1.8-2.0M (every other run 699-1,987 there), tracking error 0.20 at 0.5-0.7M and 0.07 at the end."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    rows, slopes = _one_failed_hc_run("beta3", "hc-cvae-beta3-s1")
+    assert slopes == (0.92, 1.00) and sum(r["tracking"]["monotonic"] for r in rows) == 5
+    assert all(r["modulates"] == r["tracking"]["monotonic"] and not r["walks"] for r in rows)
+    worst = [min(v["min_progress"] for w, v in r["per_omega"].items() if float(w) in (10, 15, 20, 25)) for r in rows]
+    assert (round(min(worst)), round(max(worst))) == (102, 461)
+    slips = json.load(open(os.path.join(d, "slips.json")))["runs"]["hc-cvae-beta3-s1"]
+    assert (sum(c["on_cycle"] for c in slips.values()), sum(c["episodes"] for c in slips.values())) == (83, 84)
+    order = json.load(open(os.path.join(d, "order.json")))["runs"]
+    w = order["hc-cvae-beta3-s1"]["windows"]
+    assert [round(x["progress"]) for x in w[:3]] + [round(w[-1]["progress"])] == [163, 400, 471, 590]
+    assert (round(w[1]["tracking_error"], 2), round(w[-1]["tracking_error"], 2)) == (0.20, 0.07)
+    others = [r["windows"][-1]["progress"] for n, r in order.items() if n != "hc-cvae-beta3-s1"]
+    assert (round(min(others)), round(max(others))) == (699, 1987)
 
 
 def test_the_top_weighted_halfcheetah_run_keeps_one_gait_and_the_pay_the_readme_quotes():
@@ -465,7 +486,8 @@ def test_the_slow_gait_formed_inside_the_curriculum_on_seed_1():
 def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     """research/halfcheetah/seeds/README.md, when the outcome is decided: re-derived from the stored early-check
     CSVs and each run's selection.json, the 4 runs on the cycle at omega 20 and 25 at 0.86M all pass held-out and
-    the 9 off it all fail (Fisher's exact p = 0.0014); at 0.49M 2 / 0 and 2 / 9 (p = 0.077)."""
+    the 9 off it all fail (Fisher's exact p = 0.0014); at 0.49M 2 / 0 and 2 / 9 (p = 0.077); the two runs
+    predicted before their verdicts failed as predicted (0.86M: 0 / 11 off the cycle; 0.49M: 2 / 1 and 2 / 10)."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("early_check",
@@ -484,10 +506,16 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
         sel = os.path.join(d, r["run"], "selection.json")
         assert (json.load(open(sel))["passes_heldout"] if os.path.exists(sel) else None) == r["passes_heldout"]
     got = {at: ec.agreement([r for r in stored["rows"] if r["at"] == at]) for at in ("0.491M", "0.860M")}
-    assert got["0.860M"] == {"on_pass": 4, "on_fail": 0, "off_pass": 0, "off_fail": 10}  # with hc-cvae-first-s3,
-    assert got["0.491M"] == {"on_pass": 2, "on_fail": 0, "off_pass": 2, "off_fail": 10}  # predicted before judged
-    first_s3 = [r for r in stored["rows"] if r["run"] == "hc-cvae-first-s3" and r["at"] == "0.860M"]
-    assert len(first_s3) == 1 and not first_s3[0]["on_top_cycle"] and first_s3[0]["passes_heldout"] is False
+    # with hc-cvae-first-s3 and hc-cvae-beta3-s1, both predicted before they were judged
+    assert got["0.860M"] == {"on_pass": 4, "on_fail": 0, "off_pass": 0, "off_fail": 11}
+    assert got["0.491M"] == {"on_pass": 2, "on_fail": 1, "off_pass": 2, "off_fail": 10}
+    for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1"):
+        late = [r for r in stored["rows"] if r["run"] == run and r["at"] == "0.860M"]
+        assert len(late) == 1 and not late[0]["on_top_cycle"] and late[0]["passes_heldout"] is False, run
+    # the 2-value CVAE and the VAE screened at 0.86M on seeds 1-3, none judged: only the 2-value seed 3 is on the cycle
+    screened = {r["run"]: r["on_top_cycle"] for r in stored["rows"] if r["at"] == "0.860M"
+                and r["run"].startswith(("hc-cvae-2v-", "hc-vae-")) and r["passes_heldout"] is None}
+    assert screened == {f"hc-{f}-s{k}": (f, k) == ("cvae-2v", 3) for f in ("cvae-2v", "vae") for k in (1, 2, 3)}
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
