@@ -56,3 +56,14 @@ def test_zoo_readme_table_is_the_one_computed_from_the_entries():
 
     p = run_script("zoo_table", "--check")
     assert p.returncode == 0, p.stderr[-2000:]
+
+
+@pytest.mark.sim
+def test_the_halfcheetah_single_omega_25_policy_runs_forward_at_a_fraction_of_its_cycle():
+    """zoo/hc-cvae1-25/README.md: at its own omega its feet step at about a third of the cycle frequency (6.0 rad/s
+    for 22.86 over 1000 steps), while it runs forward; the median over 3 reset seeds, each clearly below half."""
+    ctrl = LearnedController(os.path.join(ZOO, "hc-cvae1-25", "checkpoint.pt"))
+    recs = evaluate(ctrl, [25.0], seeds=[0, 1, 2], steps=400)
+    cycle = recs[0]["cycle_omega"]
+    assert float(np.median([r["observed_omega"] for r in recs])) < 0.5 * cycle
+    assert all(not r["fell"] and r["progress_return"] > 0.25 * 400 for r in recs)
