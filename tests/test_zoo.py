@@ -67,3 +67,13 @@ def test_the_halfcheetah_single_omega_25_policy_runs_forward_at_a_fraction_of_it
     cycle = recs[0]["cycle_omega"]
     assert float(np.median([r["observed_omega"] for r in recs])) < 0.5 * cycle
     assert all(not r["fell"] and r["progress_return"] > 0.25 * 400 for r in recs)
+
+
+@pytest.mark.sim
+def test_the_halfcheetah_single_omega_15_policy_steps_at_its_cycle():
+    """zoo/hc-cvae1-15/README.md: at its own omega its feet step at the cycle frequency (14.17 rad/s for 14.16
+    over 1000 steps on every reset seed) while it runs forward; each of 3 reset seeds within 5 % over 400 steps."""
+    ctrl = LearnedController(os.path.join(ZOO, "hc-cvae1-15", "checkpoint.pt"))
+    recs = evaluate(ctrl, [15.0], seeds=[0, 1, 2], steps=400)
+    assert all(r["observed_omega"] == pytest.approx(r["cycle_omega"], rel=0.05) for r in recs)
+    assert all(not r["fell"] and r["progress_return"] > 0.25 * 400 for r in recs)

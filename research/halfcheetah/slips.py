@@ -2,7 +2,8 @@
 """Where a HalfCheetah family's gait leaves the clock: from the per-episode eval CSVs a selection stored
 (``eval_<candidate>[-r2|-ho].csv``: every candidate, every stage), per commanded omega, how many episodes step at
 the oscillator's cycle (observed gait frequency within 10 % of the cycle frequency), and at what frequency the
-others step: the cycle of which trained omega they are nearest.  Writes OUT.md and OUT.json.
+others step: the cycle of which of omega 10, 15, 20, 25 (the 4-value p(omega)) they are nearest.  Writes OUT.md
+and OUT.json.
 
   python research/halfcheetah/slips.py --selection research/halfcheetah/seeds/hc-cvae-early-s2 \
       research/halfcheetah/seeds/hc-cvae-early-s3 --out research/halfcheetah/seeds/slips
@@ -19,7 +20,7 @@ from collections import Counter
 import numpy as np
 
 ON_CYCLE = 0.10  # |observed / cycle - 1| at most this: the episode steps at the clock's cycle
-TRAINED = (10.0, 15.0, 20.0, 25.0)
+TRAINED = (10.0, 15.0, 20.0, 25.0)  # the 4-value p(omega); a 2-value run's off-cycle episodes are placed on it too
 
 
 def episodes(folder: str) -> list[dict]:
@@ -72,8 +73,8 @@ def main(argv=None) -> None:
     for k, r in runs.items():
         md.append(f"| {k} | " + " | ".join(f"{r[f'{w:g}']['on_cycle']} of {r[f'{w:g}']['episodes']}"
                                            if f"{w:g}" in r else "—" for w in omegas) + " |")
-    md += ["", "**the off-cycle episodes: median observed frequency (rad/s), and the trained omega whose cycle it "
-           "is nearest (episodes)**", "",
+    md += ["", "**the off-cycle episodes: median observed frequency (rad/s), and which of omega 10, 15, 20, 25 has "
+           "the cycle it is nearest (episodes)**", "",
            "| run | " + " | ".join(f"{w:g}" for w in omegas) + " |", "|---|" + "---|" * len(omegas)]
     for k, r in runs.items():
         cells = []

@@ -390,6 +390,33 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     assert (round(min(others)), round(max(others))) == (699, 1987)
 
 
+def test_the_two_value_halfcheetah_runs_fail_with_one_gait_and_between_the_trained_omegas():
+    """research/halfcheetah/seeds/README.md: the 2-value CVAE on seed 1 fails with one gait (slopes -0.19 to 0.07,
+    none monotonic, 7.0-14.0 rad/s, worst case 769-1,875); on seed 3 it steps at the cycle at 10 and 20-25 and
+    leaves it at 12.5-17.5 (13 of 42 episodes on the cycle); the one candidate monotonic on reset seeds 0-1 is not
+    on 2-3."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    rows, slopes = _one_failed_hc_run("two-value", "hc-cvae-2v-s1")
+    assert slopes == (-0.19, 0.07) and not any(r["tracking"]["monotonic"] for r in rows)
+    per = [v for r in rows for v in r["per_omega"].values()]
+    assert (round(min(v["observed_omega"] for v in per), 1), round(max(v["observed_omega"] for v in per), 1)) \
+        == (7.0, 14.0)
+    assert (round(min(v["min_progress"] for v in per)), round(max(v["min_progress"] for v in per))) == (769, 1875)
+    sel = json.load(open(os.path.join(d, "hc-cvae-2v-s3", "selection.json")))
+    assert sel["chosen"] is None and not sel["passes_heldout"]
+    rows = json.load(open(os.path.join(d, "hc-cvae-2v-s3", "check.json")))["runs"]
+    first = [r for r in rows if not r["label"].endswith("-r2")]
+    assert len(first) == 6
+    s = [r["tracking"]["slope_vs_cycle"] for r in first]
+    assert (round(min(s), 2), round(max(s), 2)) == (0.88, 1.17)
+    assert [r["label"] for r in first if r["passes"]] == ["hc-cvae-2v-s3-1.966M"]
+    assert [r["passes"] for r in rows if r["label"] == "hc-cvae-2v-s3-1.966M-r2"] == [False]
+    on = json.load(open(os.path.join(d, "slips.json")))["runs"]["hc-cvae-2v-s3"]
+    assert sum(on[w]["on_cycle"] for w in ("12.5", "15", "17.5")) == 13
+    assert [on[w]["on_cycle"] for w in ("20", "22.5", "25")] == [13, 14, 13]
+    assert all(on[w]["episodes"] == 14 for w in ("12.5", "15", "17.5", "20", "22.5", "25"))
+
+
 def test_the_top_weighted_halfcheetah_run_keeps_one_gait_and_the_pay_the_readme_quotes():
     """research/halfcheetah/seeds/README.md: p(omega) weighted toward 20 and 25 fails on seed 2 (0 of 6 candidates,
     slopes -0.05 to 0.13, none monotonic, worst case 1,333-1,759), and at 1.8-2.0M the one-gait runs are not paid
@@ -487,7 +514,8 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     """research/halfcheetah/seeds/README.md, when the outcome is decided: re-derived from the stored early-check
     CSVs and each run's selection.json, the 4 runs on the cycle at omega 20 and 25 at 0.86M all pass held-out and
     the 9 off it all fail (Fisher's exact p = 0.0014); at 0.49M 2 / 0 and 2 / 9 (p = 0.077); the two runs
-    predicted before their verdicts failed as predicted (0.86M: 0 / 11 off the cycle; 0.49M: 2 / 1 and 2 / 10)."""
+    predicted before their verdicts failed as predicted; of two 2-value CVAE runs, the one off the cycle fails
+    and the one on it fails too (0.86M: 4 / 1 and 0 / 12, p = 0.0021; 0.49M: 2 / 2 and 2 / 11)."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("early_check",
@@ -506,16 +534,18 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
         sel = os.path.join(d, r["run"], "selection.json")
         assert (json.load(open(sel))["passes_heldout"] if os.path.exists(sel) else None) == r["passes_heldout"]
     got = {at: ec.agreement([r for r in stored["rows"] if r["at"] == at]) for at in ("0.491M", "0.860M")}
-    # with hc-cvae-first-s3 and hc-cvae-beta3-s1, both predicted before they were judged
-    assert got["0.860M"] == {"on_pass": 4, "on_fail": 0, "off_pass": 0, "off_fail": 11}
-    assert got["0.491M"] == {"on_pass": 2, "on_fail": 1, "off_pass": 2, "off_fail": 10}
-    for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1"):
-        late = [r for r in stored["rows"] if r["run"] == run and r["at"] == "0.860M"]
-        assert len(late) == 1 and not late[0]["on_top_cycle"] and late[0]["passes_heldout"] is False, run
-    # the 2-value CVAE and the VAE screened at 0.86M on seeds 1-3, none judged: only the 2-value seed 3 is on the cycle
-    screened = {r["run"]: r["on_top_cycle"] for r in stored["rows"] if r["at"] == "0.860M"
-                and r["run"].startswith(("hc-cvae-2v-", "hc-vae-")) and r["passes_heldout"] is None}
-    assert screened == {f"hc-{f}-s{k}": (f, k) == ("cvae-2v", 3) for f in ("cvae-2v", "vae") for k in (1, 2, 3)}
+    # with hc-cvae-first-s3, hc-cvae-beta3-s1, hc-cvae-2v-s1 (predicted to fail) and hc-cvae-2v-s3 (predicted to
+    # pass), each predicted before it was judged: the last one is the rule's one miss
+    assert got["0.860M"] == {"on_pass": 4, "on_fail": 1, "off_pass": 0, "off_fail": 12}
+    assert got["0.491M"] == {"on_pass": 2, "on_fail": 2, "off_pass": 2, "off_fail": 11}
+    late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
+    for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
+        assert late[run] == (False, False), run
+    assert late["hc-cvae-2v-s3"] == (True, False)
+    # screened at 0.86M and not judged: the 2-value CVAE's seed 2 and the VAE's seeds 1-3, all off the cycle
+    assert {r: v for r, v in late.items() if v[1] is None} == {
+        r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3")}
+    assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
