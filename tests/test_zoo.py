@@ -60,8 +60,8 @@ def test_zoo_readme_table_is_the_one_computed_from_the_entries():
 
 @pytest.mark.sim
 def test_the_halfcheetah_single_omega_25_policy_runs_forward_at_a_fraction_of_its_cycle():
-    """zoo/hc-cvae1-25/README.md: at its own omega its feet step at about a third of the cycle frequency (6.0 rad/s
-    for 22.86 over 1000 steps), while it runs forward; the median over 3 reset seeds, each clearly below half."""
+    """zoo/hc-cvae1-25/README.md: at its own omega its feet step at a quarter to a third of the cycle frequency
+    (6.0 rad/s for 22.86 over 1000 steps), while it runs forward; the median over 3 reset seeds below half."""
     ctrl = LearnedController(os.path.join(ZOO, "hc-cvae1-25", "checkpoint.pt"))
     recs = evaluate(ctrl, [25.0], seeds=[0, 1, 2], steps=400)
     cycle = recs[0]["cycle_omega"]
