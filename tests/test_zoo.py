@@ -58,22 +58,25 @@ def test_zoo_readme_table_is_the_one_computed_from_the_entries():
     assert p.returncode == 0, p.stderr[-2000:]
 
 
+def _at_own_omega(name: str, omega: float) -> list[dict]:
+    """A single-omega entry's 400-step episodes at its own omega on reset seeds 0-2, each checked to run forward
+    without falling (its README's claim)."""
+    recs = evaluate(LearnedController(os.path.join(ZOO, name, "checkpoint.pt")), [omega], seeds=[0, 1, 2], steps=400)
+    assert all(not r["fell"] and r["progress_return"] > 0.25 * 400 for r in recs)
+    return recs
+
+
 @pytest.mark.sim
 def test_the_halfcheetah_single_omega_25_policy_runs_forward_at_a_fraction_of_its_cycle():
     """zoo/hc-cvae1-25/README.md: at its own omega its feet step at a quarter to a third of the cycle frequency
     (6.0 rad/s for 22.86 over 1000 steps), while it runs forward; the median over 3 reset seeds below half."""
-    ctrl = LearnedController(os.path.join(ZOO, "hc-cvae1-25", "checkpoint.pt"))
-    recs = evaluate(ctrl, [25.0], seeds=[0, 1, 2], steps=400)
-    cycle = recs[0]["cycle_omega"]
-    assert float(np.median([r["observed_omega"] for r in recs])) < 0.5 * cycle
-    assert all(not r["fell"] and r["progress_return"] > 0.25 * 400 for r in recs)
+    recs = _at_own_omega("hc-cvae1-25", 25.0)
+    assert float(np.median([r["observed_omega"] for r in recs])) < 0.5 * recs[0]["cycle_omega"]
 
 
 @pytest.mark.sim
 def test_the_halfcheetah_single_omega_15_policy_steps_at_its_cycle():
     """zoo/hc-cvae1-15/README.md: at its own omega its feet step at the cycle frequency (14.17 rad/s for 14.16
     over 1000 steps on every reset seed) while it runs forward; each of 3 reset seeds within 5 % over 400 steps."""
-    ctrl = LearnedController(os.path.join(ZOO, "hc-cvae1-15", "checkpoint.pt"))
-    recs = evaluate(ctrl, [15.0], seeds=[0, 1, 2], steps=400)
+    recs = _at_own_omega("hc-cvae1-15", 15.0)
     assert all(r["observed_omega"] == pytest.approx(r["cycle_omega"], rel=0.05) for r in recs)
-    assert all(not r["fell"] and r["progress_return"] > 0.25 * 400 for r in recs)
