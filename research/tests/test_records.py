@@ -542,9 +542,12 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
-    # screened at 0.86M and not judged: the 2-value CVAE's seed 2 and the VAE's seeds 1-3, all off the cycle
-    assert {r: v for r, v in late.items() if v[1] is None} == {
-        r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3")}
+    # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3 and the middle-first
+    # curriculum's seeds 2-3, off the cycle; the middle-first curriculum's seed 1, on it
+    pending = {r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3",
+                                          "hc-cvae-mid-s2", "hc-cvae-mid-s3")}
+    pending["hc-cvae-mid-s1"] = (True, None)
+    assert {r: v for r, v in late.items() if v[1] is None} == pending
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
