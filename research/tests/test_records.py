@@ -527,7 +527,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     runs = {r["run"] for r in stored["rows"] if r["passes_heldout"] is not None}
     assert runs == {os.path.basename(os.path.dirname(p)) for p, _ in _stored_selections("halfcheetah/seeds")
                     if os.path.basename(os.path.dirname(p)).startswith("hc-cvae-")
-                    and not os.path.basename(os.path.dirname(p)).endswith("-mid")}  # every run, none left out
+                    and not os.path.basename(os.path.dirname(p)).endswith(("-mid", "-early"))}  # every run
     for r in stored["rows"]:
         ev = ec.read_eval(os.path.join(d, "early-check", f"eval_{r['run']}-{r['at']}.csv"))
         assert ec.on_top_cycle(ev) == r["on_top_cycle"], r["run"]
@@ -536,19 +536,38 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     got = {at: ec.agreement([r for r in stored["rows"] if r["at"] == at]) for at in ("0.491M", "0.860M")}
     # with hc-cvae-first-s3, hc-cvae-beta3-s1, hc-cvae-2v-s1 (predicted to fail) and hc-cvae-2v-s3 (predicted to
     # pass), each predicted before it was judged: the last one is the rule's one miss
-    assert got["0.860M"] == {"on_pass": 4, "on_fail": 1, "off_pass": 0, "off_fail": 12}
-    assert got["0.491M"] == {"on_pass": 2, "on_fail": 2, "off_pass": 2, "off_fail": 11}
+    # and the middle-first curriculum's seeds 1 (predicted to pass) and 2 (predicted to fail), as predicted
+    assert got["0.860M"] == {"on_pass": 5, "on_fail": 1, "off_pass": 0, "off_fail": 13}
+    assert got["0.491M"] == {"on_pass": 2, "on_fail": 3, "off_pass": 3, "off_fail": 11}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
+    assert late["hc-cvae-mid-s1"] == (True, True) and late["hc-cvae-mid-s2"] == (False, False)
     # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3 and the middle-first
-    # curriculum's seeds 2-3, off the cycle; the middle-first curriculum's seed 1, on it
-    pending = {r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3",
-                                          "hc-cvae-mid-s2", "hc-cvae-mid-s3")}
-    pending["hc-cvae-mid-s1"] = (True, None)
-    assert {r: v for r, v in late.items() if v[1] is None} == pending
+    # curriculum's seed 3, all off the cycle
+    assert {r: v for r, v in late.items() if v[1] is None} == {
+        r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3", "hc-cvae-mid-s3")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
+    assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
+
+
+def test_the_middle_first_curriculum_passes_on_seed_1_and_fails_on_seed_2():
+    """research/halfcheetah/seeds/README.md, a curriculum at the middle omega first: seed 1 chooses 1.966M and
+    passes held-out with the quoted worst cases at omega 10-25; seed 2 chooses nothing; both ran with p(omega) =
+    {15} for the first quarter of the run."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    readme = open(os.path.join(d, "README.md")).read()
+    one, two = (json.load(open(os.path.join(d, f"hc-cvae-mid-s{s}", "selection.json"))) for s in (1, 2))
+    assert one["chosen"] == "hc-cvae-mid-s1-1.966M" and one["passes_heldout"]
+    assert two["chosen"] is None and not two["passes_heldout"]
+    for sel in (one, two):
+        assert sel["configs"] and all(c["first_omegas"] == [15.0] and c["first_omegas_until"] == 0.25
+                                      for c in sel["configs"].values())
+    per = json.load(open(os.path.join(d, "hc-cvae-mid-s1", "heldout.json")))["runs"][0]["per_omega"]
+    worst = [round(v["min_progress"]) for v in per.values()]
+    assert min(worst) >= 500
+    assert f"| seed 1, omega 15 first | 1.966M | {' / '.join(f'{w:,}' for w in worst)} | " in readme
