@@ -525,9 +525,10 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     stored = json.load(open(os.path.join(d, "early-check", "early_check.json")))
     runs = {r["run"] for r in stored["rows"] if r["passes_heldout"] is not None}
-    assert runs == {os.path.basename(os.path.dirname(p)) for p, _ in _stored_selections("halfcheetah/seeds")
-                    if os.path.basename(os.path.dirname(p)).startswith("hc-cvae-")
-                    and not os.path.basename(os.path.dirname(p)).endswith(("-mid", "-early"))}  # every run
+    # every run the protocol selected (its last kept checkpoints, --run), none left out; the folders of
+    # checkpoints checked outside it (--checkpoints) are not runs
+    assert runs == {os.path.basename(os.path.dirname(p)) for p, sel in _stored_selections("halfcheetah/seeds")
+                    if os.path.basename(os.path.dirname(p)).startswith("hc-cvae-") and " --run " in sel["command"]}
     for r in stored["rows"]:
         ev = ec.read_eval(os.path.join(d, "early-check", f"eval_{r['run']}-{r['at']}.csv"))
         assert ec.on_top_cycle(ev) == r["on_top_cycle"], r["run"]
