@@ -15,6 +15,7 @@ from cpgbench.errors import CpgbenchError, check_omega
 from cpgbench.oscillator import FORMS, R0
 from learned.extensions.clock_decode import ClockDecodeConfig
 from learned.extensions.mirror import MirrorConfig
+from learned.extensions.phase_lock import PhaseLockConfig
 
 CONFIG_VERSION = 2
 VARIANTS = ("cvae", "vae", "mlp")
@@ -109,6 +110,8 @@ class TrainConfig:
     clock_decode: ClockDecodeConfig | None = None
     # the mirror-symmetry term (learned/extensions/mirror.py); None = off
     mirror: MirrorConfig | None = None
+    # the phase-lock term (learned/extensions/phase_lock.py); None = off
+    phase_lock: PhaseLockConfig | None = None
 
     def __post_init__(self):
         if self.version != CONFIG_VERSION:
@@ -119,14 +122,12 @@ class TrainConfig:
         if not (0.0 <= self.warmup_start <= 1.0 and 0.0 <= self.warmup_end <= 1.0):
             raise CpgbenchError(f"warmup fractions must lie in [0, 1], got {self.warmup_start}, {self.warmup_end}")
         self._check_policy_omega()
-        if self.clock_decode is not None:
-            if not isinstance(self.clock_decode, ClockDecodeConfig):
-                raise CpgbenchError(f"clock_decode must be a ClockDecodeConfig or None, got {self.clock_decode!r}")
-            self.clock_decode.check(self)
-        if self.mirror is not None:
-            if not isinstance(self.mirror, MirrorConfig):
-                raise CpgbenchError(f"mirror must be a MirrorConfig or None, got {self.mirror!r}")
-            self.mirror.check(self)
+        for name, kind in EXTENSION_CONFIGS.items():
+            ext = getattr(self, name)
+            if ext is not None:
+                if not isinstance(ext, kind):
+                    raise CpgbenchError(f"{name} must be a {kind.__name__} or None, got {ext!r}")
+                ext.check(self)
         if (self.num_envs * self.n_steps) % self.minibatches:
             raise CpgbenchError("num_envs * n_steps must be divisible by minibatches")
         if self.timesteps < self.num_envs * self.n_steps:
@@ -233,36 +234,27 @@ class TrainConfig:
         unknown = sorted(set(d) - names)
         if unknown:
             raise CpgbenchError(f"unknown config keys: {', '.join(unknown)}")
-        for f in fields(TrainConfig):  # omega_range, clock_decode and mirror default to None: checked below
-            if f.name in d and f.name not in ("omega_range", "clock_decode", "mirror"):
+        for f in fields(TrainConfig):  # omega_range and the extensions' configs default to None: checked below
+            if f.name in d and f.name != "omega_range" and f.name not in EXTENSION_CONFIGS:
                 require_like(d[f.name], default_of(f), f.name)
         if d.get("omega_range") is not None:
             for i, w in enumerate(require_list(d["omega_range"], "omega_range", length=2)):
                 require_number(w, field("omega_range", i))
-        if isinstance(d.get("clock_decode"), dict):
-            for f in fields(ClockDecodeConfig):
-                if f.name in d["clock_decode"]:
-                    require_like(d["clock_decode"][f.name], default_of(f), field("clock_decode", f.name))
-        if isinstance(d.get("mirror"), dict):
-            for f in fields(MirrorConfig):
-                if f.name in d["mirror"]:
-                    require_like(d["mirror"][f.name], default_of(f), field("mirror", f.name))
         d = dict(d)
         for name in ("omegas", "first_omegas"):
             if name in d:
                 d[name] = tuple(d[name])
         if d.get("omega_range") is not None:
             d["omega_range"] = tuple(d["omega_range"])
-        if isinstance(d.get("clock_decode"), dict):
-            bad = sorted(set(d["clock_decode"]) - {f.name for f in fields(ClockDecodeConfig)})
-            if bad:
-                raise CpgbenchError(f"unknown clock_decode keys: {', '.join(bad)}")
-            d["clock_decode"] = ClockDecodeConfig(**d["clock_decode"])
-        if isinstance(d.get("mirror"), dict):
-            bad = sorted(set(d["mirror"]) - {f.name for f in fields(MirrorConfig)})
-            if bad:
-                raise CpgbenchError(f"unknown mirror keys: {', '.join(bad)}")
-            d["mirror"] = MirrorConfig(**d["mirror"])
+        for name, kind in EXTENSION_CONFIGS.items():
+            if isinstance(d.get(name), dict):
+                bad = sorted(set(d[name]) - {f.name for f in fields(kind)})
+                if bad:
+                    raise CpgbenchError(f"unknown {name} keys: {', '.join(bad)}")
+                for f in fields(kind):
+                    if f.name in d[name]:
+                        require_like(d[name][f.name], default_of(f), field(name, f.name))
+                d[name] = kind(**d[name])
         return TrainConfig(**d)
 
     @staticmethod
@@ -270,6 +262,10 @@ class TrainConfig:
         """A config stored by this or an older version (checkpoints, config.json): :func:`migrate_config`, then
         :meth:`from_dict`."""
         return TrainConfig.from_dict(migrate_config(d))
+
+
+# each extension's config field and its class (learned/extensions): None in a config = off
+EXTENSION_CONFIGS = {"clock_decode": ClockDecodeConfig, "mirror": MirrorConfig, "phase_lock": PhaseLockConfig}
 
 
 # ---------------------------------------------------------------------------------------------- migration

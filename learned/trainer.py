@@ -246,6 +246,8 @@ class Trainer:
         self.norm.returns[:] = 0.0
         self.ep_ret, self.ep_prog, self.ep_len = np.zeros(n), np.zeros(n), np.zeros(n, dtype=int)
         self.clock = self._clock_start(self.nobs, self.omega) if self.cfg.recipe == "clock" else None
+        for ext in self.extensions:
+            ext.reset(n)
 
     def _clock_start(self, nobs: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """The clock recipe's c_0: each pair of the first encoding, moved onto the limit cycle."""
@@ -300,7 +302,7 @@ class Trainer:
         if agent.rep is not None and self.cfg.beta > 0:
             target = landed_obs(nobs_next, done, info.get("final_obs"), self.norm)
             mu_next, _ = agent.encode(_tensor(target), w)
-            reward = reward + self._intrinsic(mu, mu_next, w, cn, target, weight, sums)
+            reward = reward + self._intrinsic(mu, mu_next, w, cn, target, done, weight, sums)
         final_v = self._truncation_values(trunc, info, w)
         buf.store(t, obs=self.nobs, prev_obs=self.prev_nobs, has_prev=self.has_prev, omega=self.omega[:, None],
                   actions=a.numpy(), logp=logp.numpy(), values=v.numpy(), rewards=self.norm.reward(reward, done),
@@ -308,14 +310,14 @@ class Trainer:
         self._end_episodes(r_e, info["progress"], done)
         return self._advance_state(done, nobs_next, clock_next, mu_next)
 
-    def _intrinsic(self, mu, mu_next, w, cn, target, weight: float, sums: dict) -> np.ndarray:
+    def _intrinsic(self, mu, mu_next, w, cn, target, done, weight: float, sums: dict) -> np.ndarray:
         """The intrinsic reward per env (:func:`intrinsic_reward` and every extension's), summed into ``sums``."""
         pred = self.agent.predict(mu, w) if cn is None else cn
         d2 = ((mu_next - pred) ** 2).sum(-1).numpy()
         r_i, err = intrinsic_reward(self.cfg, d2, weight, self.obs_dim // 2)
         if err is not None:
             sums["tracking_error"] += float(err.mean())
-        step = extensions.Step(omega=w, clock_next=cn, next_obs=target, weight=weight)
+        step = extensions.Step(omega=w, clock_next=cn, next_obs=target, weight=weight, done=done)
         for ext in self.extensions:
             r_i = r_i + ext.reward(self.agent, step)
         sums["intrinsic"] += float(r_i.mean())

@@ -72,6 +72,9 @@ def make_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mirror", type=float, default=None, metavar="COEF",
                     help="Ant: add COEF x the left-right mirror loss, the policy mean's squared distance from "
                          "mirror symmetry (learned/extensions/mirror.py; 0 = off, the default)")
+    ap.add_argument("--phase-lock", type=float, default=None, metavar="COEF",
+                    help="clock recipe: also pay COEF x the ramp x the share of the joints' motion that turns at the "
+                         "clock's frequency (learned/extensions/phase_lock.py; 0 = off, the default)")
     _add_ppo_flags(ap, d)
     _add_run_flags(ap, d)
     return ap
@@ -121,7 +124,7 @@ def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
 def config_from_args(a: argparse.Namespace):
     from cpgbench.errors import CpgbenchError
     from learned.config import table_defaults
-    from learned.extensions import ClockDecodeConfig, MirrorConfig
+    from learned.extensions import ClockDecodeConfig, MirrorConfig, PhaseLockConfig
 
     over = {k: getattr(a, k) for k in PLAIN_FIELDS}
     over.update({k: getattr(a, k) for k in RECIPE_FIELDS if getattr(a, k) is not None})
@@ -139,6 +142,8 @@ def config_from_args(a: argparse.Namespace):
         over["clock_decode"] = ClockDecodeConfig(coef=a.clock_decode) if a.clock_decode != 0 else None
     if a.mirror is not None:
         over["mirror"] = MirrorConfig(coef=a.mirror) if a.mirror != 0 else None
+    if a.phase_lock is not None:
+        over["phase_lock"] = PhaseLockConfig(coef=a.phase_lock) if a.phase_lock != 0 else None
     return table_defaults(a.env, a.variant, a.recipe, **over)
 
 

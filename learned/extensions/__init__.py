@@ -5,9 +5,10 @@ from __future__ import annotations
 from learned.extensions.base import Extension, Step
 from learned.extensions.clock_decode import ClockDecode, ClockDecodeConfig
 from learned.extensions.mirror import Mirror, MirrorConfig
+from learned.extensions.phase_lock import PhaseLock, PhaseLockConfig
 
 # every extension's progress.csv columns, in log order
-COLUMNS = ClockDecode.columns + Mirror.columns
+COLUMNS = ClockDecode.columns + Mirror.columns + PhaseLock.columns
 
 
 def make_extensions(cfg) -> list[Extension]:
@@ -15,8 +16,11 @@ def make_extensions(cfg) -> list[Extension]:
     out: list[Extension] = [ClockDecode(cfg.clock_decode)] if cfg.clock_decode is not None else []
     if cfg.mirror is not None:
         out.append(Mirror(cfg.mirror))
+    if cfg.phase_lock is not None:
+        out.append(PhaseLock(cfg.phase_lock, cfg.env_id))
     return out
 
 
-__all__ = ["COLUMNS", "ClockDecode", "ClockDecodeConfig", "Extension", "Mirror", "MirrorConfig", "Step",
+__all__ = ["COLUMNS", "ClockDecode", "ClockDecodeConfig", "Extension", "Mirror", "MirrorConfig", "PhaseLock",
+           "PhaseLockConfig", "Step",
            "make_extensions"]

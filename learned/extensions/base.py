@@ -7,6 +7,8 @@ An extension is a term beside the recipe's own.  The trainer calls, and only cal
   PPO with a gradient clip of its own (its loss must not shrink the policy's step through a shared norm);
 - :meth:`Extension.bind` once, with the trainer's observation normalizer (the same object for the whole run: a
   resume loads its statistics into it), for an extension that needs the observation's scale;
+- :meth:`Extension.reset` at the start of every segment (the run's start and each re-seeding of the envs after a
+  checkpoint, where every env begins a new episode), for an extension that keeps a state over an episode;
 - :meth:`Extension.reward` at every control step of a rollout where the intrinsic reward is paid: its reward per
   env, added to the intrinsic reward;
 - :meth:`Extension.rollout_log` after each rollout: what it logs for it;
@@ -31,6 +33,7 @@ class Step:
     clock_next: torch.Tensor | None  # (N, d): the clock recipe's c_{t+1}
     next_obs: np.ndarray  # (N, d): the normalized observation the action led to (the final one at an episode end)
     weight: float  # the intrinsic term's ramp weight for this rollout
+    done: np.ndarray  # (N,): the episode ended at this step (the next step begins a new one)
 
 
 class Extension:
@@ -43,6 +46,9 @@ class Extension:
     def bind(self, normalizer) -> None:
         """Keep the trainer's observation normalizer (:class:`learned.normalize.Normalizer`) if this extension needs
         it: its ``obs_rms`` statistics are current whenever :meth:`losses` runs."""
+
+    def reset(self, num_envs: int) -> None:
+        """Every one of ``num_envs`` envs begins a new episode (a segment starts)."""
 
     def reward(self, agent: torch.nn.Module, step: Step) -> np.ndarray:
         """The reward paid per env at ``step`` (added to the intrinsic reward)."""

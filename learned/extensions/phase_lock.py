@@ -1,0 +1,122 @@
+"""The phase-lock term (an extension of the ``clock`` recipe): pays the share of the joints' motion that turns at
+the clock's frequency.
+
+A gait locked to another stride (measured on HalfCheetah: a ~17 rad/s stride where the clock turns at 22.9 rad/s,
+research/halfcheetah/seeds) is paid by the progress reward about as well as one at the clock's cycle, and the
+tracking and clock-decoding terms are met by an encoder that reads the clock from a small part of the motion.
+This term is met only by the joints themselves.  Per env, over the running episode, exponential moving averages
+with time constant ``tau`` (s) demodulate each joint's normalized position q_j at the clock's phase phi (the first
+(x, y) pair of c_{t+1}; a constant phase offset does not change the share):
+
+    Z_j = <q_j e^{-i phi}> - <q_j> <e^{-i phi}>,   v_j = <q_j^2> - <q_j>^2     (<.>: the bias-corrected average)
+    share = 2 sum_j |Z_j|^2 / (sum_j v_j + J * MOTION_FLOOR)  in [0, 1]
+
+and each step pays ``coef * ramp * share`` once the episode has run ``tau`` (one time constant; 0 before).  A
+joint moving as A cos(phi + theta) has share 1; a stride at another frequency w' beats against the clock and its
+share falls as 1 / (1 + ((w - w') tau)^2) (at tau = 1 s: 0.03 for 17 against 22.9 rad/s); standing still, or a
+tremor below the motion floor, pays ~0.  The averages restart with each episode and at every re-seeding of the
+envs (:meth:`Extension.reset`), so an exact resume stays exact.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cpgbench.envs import robot_spec
+from cpgbench.errors import CpgbenchError
+from cpgbench.robots import CONTROL_DT
+from learned.extensions.base import Extension, Step
+
+BODY_TERMS = 8  # the observation: 8 body terms, then (position, 0.1 velocity) per joint, then the foot contacts
+MOTION_FLOOR = 0.05  # per joint, in normalized-position variance: motion below it is not paid for
+
+
+def joint_positions(obs: np.ndarray, n_joints: int) -> np.ndarray:
+    """The joints' positions in an observation (either robot's layout, :data:`BODY_TERMS`)."""
+    return np.asarray(obs)[..., BODY_TERMS:BODY_TERMS + 2 * n_joints:2]
+
+
+@dataclass(frozen=True)
+class PhaseLockConfig:
+    coef: float = 1.0  # the term's coefficient (times the intrinsic term's ramp weight)
+    tau: float = 1.0  # the moving averages' time constant (s)
+
+    def __post_init__(self):
+        if not (math.isfinite(self.coef) and self.coef > 0.0):
+            raise CpgbenchError(f"phase lock coefficient must be > 0, got {self.coef}")
+        if not (math.isfinite(self.tau) and self.tau >= CONTROL_DT):
+            raise CpgbenchError(f"phase lock time constant must be >= one control step ({CONTROL_DT} s), "
+                                f"got {self.tau}")
+
+    def check(self, cfg) -> None:
+        """The term's needs in a training config (a :class:`learned.config.TrainConfig`)."""
+        if cfg.recipe != "clock" or cfg.variant == "mlp":
+            raise CpgbenchError("a phase-lock term needs the clock recipe and a representation model")
+        if cfg.beta <= 0:
+            raise CpgbenchError("a phase-lock term is paid beside the intrinsic term: it needs beta > 0")
+
+
+class PhaseLockAverages:
+    """The moving averages of one batch of episodes, step by step (the term's state, one row per env)."""
+
+    def __init__(self, n_envs: int, n_joints: int, tau: float, dt: float = CONTROL_DT):
+        self.alpha = dt / tau
+        self.warm = int(math.ceil(tau / dt))
+        self.n_joints = n_joints
+        self.reset(np.ones(n_envs, dtype=bool))
+
+    def reset(self, which: np.ndarray) -> None:
+        """Restart the averages of the envs where ``which`` is true (an episode begins there)."""
+        n, j = len(which), self.n_joints
+        if not hasattr(self, "q"):
+            self.w, self.steps = np.zeros(n), np.zeros(n, dtype=int)
+            self.q, self.q2, self.z = np.zeros((n, j)), np.zeros((n, j)), np.zeros((n, j), dtype=complex)
+            self.e = np.zeros(n, dtype=complex)
+        for a in (self.w, self.steps, self.q, self.q2, self.z, self.e):
+            a[which] = 0
+
+    def update(self, q: np.ndarray, phase: np.ndarray) -> np.ndarray:
+        """Add one step (joint positions (N, J), clock phase (N,)); returns each env's share (0 until warm)."""
+        a, e = self.alpha, np.exp(-1j * phase)
+        self.w += a * (1.0 - self.w)
+        self.q += a * (q - self.q)
+        self.q2 += a * (q * q - self.q2)
+        self.z += a * (q * e[:, None] - self.z)
+        self.e += a * (e - self.e)
+        self.steps += 1
+        w = self.w[:, None]
+        mean = self.q / w
+        var = np.maximum(self.q2 / w - mean**2, 0.0).sum(-1)
+        z = self.z / w - mean * (self.e / self.w)[:, None]
+        share = np.clip(2.0 * (np.abs(z) ** 2).sum(-1) / (var + self.n_joints * MOTION_FLOOR), 0.0, 1.0)
+        return np.where(self.steps >= self.warm, share, 0.0)
+
+
+class PhaseLock(Extension):
+    columns = ("phase_share",)
+
+    def __init__(self, cfg: PhaseLockConfig, env_id: str):
+        self.cfg = cfg
+        self.n_joints = robot_spec(env_id).action_dim
+        self.avg: PhaseLockAverages | None = None
+        self._share_sum = 0.0
+
+    def reset(self, num_envs: int) -> None:
+        self.avg = PhaseLockAverages(num_envs, self.n_joints, self.cfg.tau)
+
+    def reward(self, agent, step: Step) -> np.ndarray:
+        if self.avg is None:
+            raise CpgbenchError("the phase-lock term needs Extension.reset before the first step")
+        c = step.clock_next.numpy()
+        share = self.avg.update(joint_positions(step.next_obs, self.n_joints), np.arctan2(c[:, 1], c[:, 0]))
+        self.avg.reset(step.done)
+        self._share_sum += float(share.mean())
+        return self.cfg.coef * step.weight * share
+
+    def rollout_log(self, n_steps: int) -> dict[str, float]:
+        out = {"phase_share": self._share_sum / n_steps}
+        self._share_sum = 0.0
+        return out

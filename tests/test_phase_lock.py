@@ -1,0 +1,145 @@
+"""The phase-lock term (learned/extensions/phase_lock.py): its share against the analytic values, its resets, its
+config and its place in a training run."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+import torch
+from clirun import run_script
+
+from cpgbench.errors import CpgbenchError
+from cpgbench.robots import CONTROL_DT
+from learned.config import TrainConfig
+from learned.extensions import PhaseLock, PhaseLockConfig, Step, make_extensions
+from learned.extensions.phase_lock import MOTION_FLOOR, PhaseLockAverages, joint_positions
+
+HC = "HalfCheetahBulletEnv-v0"
+LOCK = dict(env_id=HC, variant="cvae", recipe="clock", beta=1.0, oscillator="angular")
+
+
+def run_share(freq_joint: float, freq_clock: float, amp: float = 1.0, seconds: float = 12.0, tau: float = 1.0,
+              n_joints: int = 6, offset: float = 0.3) -> np.ndarray:
+    """The share per step for joints moving as offset + amp cos(freq_joint t + theta_j) against a clock at
+    freq_clock (one env)."""
+    avg = PhaseLockAverages(1, n_joints, tau)
+    theta = np.linspace(0.0, 2.0, n_joints)
+    out = []
+    for k in range(int(seconds / CONTROL_DT)):
+        t = k * CONTROL_DT
+        q = offset + amp * np.cos(freq_joint * t + theta)[None]
+        out.append(avg.update(q, np.array([freq_clock * t]))[0])
+    return np.array(out)
+
+
+def test_motion_at_the_clock_has_share_one_less_the_floor():
+    s = run_share(22.9, 22.9, amp=1.0)
+    var = 0.5  # amp^2 / 2 per joint
+    assert s[-1] == pytest.approx(var / (var + MOTION_FLOOR), abs=0.02)
+    assert s[: math.ceil(1.0 / CONTROL_DT) - 1].max() == 0.0  # nothing paid before one time constant
+
+
+def test_another_stride_beats_against_the_clock():
+    # a 17 rad/s stride against a 22.9 rad/s clock, tau = 1 s: power share ~ 1 / (1 + (5.9 tau)^2) ~ 0.03
+    s = run_share(17.0, 22.9)[-300:]
+    assert s.mean() < 0.06
+    assert s.mean() == pytest.approx(1.0 / (1.0 + 5.9**2), abs=0.02)
+
+
+def test_standing_still_and_tremor_pay_nothing():
+    assert run_share(22.9, 22.9, amp=0.0)[-1] < 1e-12
+    assert run_share(22.9, 22.9, amp=0.05)[-1] < 0.03  # variance 0.00125, far below the floor
+
+
+def test_reset_restarts_one_env_only():
+    avg = PhaseLockAverages(2, 3, 1.0)
+    for k in range(200):
+        share = avg.update(np.cos(22.9 * k * CONTROL_DT + np.zeros((2, 3))), np.full(2, 22.9 * k * CONTROL_DT))
+    assert (share > 0.8).all()
+    avg.reset(np.array([True, False]))
+    share = avg.update(np.ones((2, 3)), np.zeros(2))
+    assert share[0] == 0.0 and share[1] > 0.8
+
+
+def test_joint_positions_read_either_robots_layout():
+    obs = np.arange(26.0)
+    assert joint_positions(obs, 6).tolist() == [8, 10, 12, 14, 16, 18]
+    assert joint_positions(np.arange(28.0), 8).tolist() == [8, 10, 12, 14, 16, 18, 20, 22]
+
+
+def test_reward_follows_the_ramp_and_resets_at_episode_ends():
+    ext = PhaseLock(PhaseLockConfig(coef=2.0), HC)
+    ext.reset(2)
+    obs = np.zeros((2, 26))
+    for k in range(100):
+        t = k * CONTROL_DT
+        obs[:, 8:20:2] = np.cos(22.9 * t)
+        clock = torch.tensor([[math.cos(22.9 * t), math.sin(22.9 * t)]] * 2).repeat(1, 13)
+        done = np.array([k == 99, False])
+        r = ext.reward(None, Step(omega=torch.ones(2, 1), clock_next=clock, next_obs=obs, weight=0.5, done=done))
+    assert r[0] == pytest.approx(r[1]) and r[1] == pytest.approx(2.0 * 0.5 * 0.5 / 0.55, abs=0.05)
+    assert ext.avg.steps.tolist() == [0, 100]
+    assert ext.rollout_log(100)["phase_share"] > 0.0 and ext.rollout_log(100)["phase_share"] == 0.0
+
+
+def test_config_checks_and_round_trip():
+    cfg = TrainConfig(**LOCK, phase_lock=PhaseLockConfig(coef=0.5, tau=0.5))
+    assert TrainConfig.from_dict(cfg.to_dict()) == cfg
+    assert [type(e) for e in make_extensions(cfg)] == [PhaseLock]
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(CpgbenchError, match="coefficient must be > 0"):
+            PhaseLockConfig(coef=bad)
+    with pytest.raises(CpgbenchError, match="time constant"):
+        PhaseLockConfig(tau=0.001)
+    with pytest.raises(CpgbenchError, match="needs the clock recipe"):
+        TrainConfig(env_id=HC, phase_lock=PhaseLockConfig())
+    with pytest.raises(CpgbenchError, match="unknown phase_lock keys: width"):
+        TrainConfig.from_dict({**cfg.to_dict(), "phase_lock": {"coef": 1.0, "width": 2}})
+    with pytest.raises(CpgbenchError, match="phase_lock.coef"):
+        TrainConfig.from_dict({**cfg.to_dict(), "phase_lock": {"coef": "1"}})
+
+
+def test_reward_before_reset_is_a_clear_error():
+    ext = PhaseLock(PhaseLockConfig(), HC)
+    step = Step(omega=torch.ones(1, 1), clock_next=torch.zeros(1, 26), next_obs=np.zeros((1, 26)), weight=1.0,
+                done=np.zeros(1, dtype=bool))
+    with pytest.raises(CpgbenchError, match="Extension.reset"):
+        ext.reward(None, step)
+
+
+def test_the_flag_sets_the_term_and_bad_use_is_a_one_line_error(tmp_path):
+    import cpgbench_scripts.train_learned as tl
+
+    ap = tl.make_parser()
+    hc = ["--env", HC]
+    assert tl.config_from_args(ap.parse_args([*hc, "--phase-lock", "0.5"])).phase_lock == PhaseLockConfig(coef=0.5)
+    assert tl.config_from_args(ap.parse_args([*hc, "--phase-lock", "0"])).phase_lock is None
+    assert tl.config_from_args(ap.parse_args(hc)).phase_lock is None
+    p = run_script("train_learned", *hc, "--variant", "mlp", "--phase-lock", 1, "--out", tmp_path / "x")
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("error:")]
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert len(errors) == 1 and "phase-lock term needs the clock recipe" in errors[0]
+
+
+@pytest.mark.slow
+def test_a_short_run_pays_and_logs_the_share_and_resumes_exactly(tmp_path):
+    args = ["--env", HC, "--warmup", 0, 0, "--phase-lock", 1, "--num-envs", 2, "--n-steps", 128,
+            "--minibatches", 4, "--epochs", 2, "--checkpoint-every", 1, "--workers", 0]
+    full, half = tmp_path / "full", tmp_path / "half"
+    for extra in (["--timesteps", 512, "--out", full], ["--timesteps", 256, "--out", half],
+                  ["--timesteps", 512, "--out", half, "--resume"]):
+        p = run_script("train_learned", *args, *extra)
+        assert p.returncode == 0, p.stderr[-2000:]
+    a = torch.load(full / "checkpoint.pt", weights_only=True)
+    b = torch.load(half / "checkpoint.pt", weights_only=True)
+    assert a["config"]["phase_lock"] == {"coef": 1.0, "tau": 1.0}
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
+    timing = {"wall_s", "env_steps_per_s", "collect_s", "update_s"}
+    ra, rb = (list(csv.DictReader(open(d / "progress.csv"))) for d in (full, half))
+    assert all(0.0 < float(r["phase_share"]) <= 1.0 for r in ra)
+    assert [{k: v for k, v in r.items() if k not in timing} for r in ra] == \
+        [{k: v for k, v in r.items() if k not in timing} for r in rb]
