@@ -51,6 +51,16 @@ def _explained(phase: np.ndarray, x: np.ndarray) -> tuple[float, float]:
     return r2, r2 * var
 
 
+def _phase_lock_share(nobs: np.ndarray, phase: np.ndarray, n_joints: int) -> float:
+    """What the phase-lock term (learned/extensions/phase_lock.py, tau 1 s) pays on average per step over this
+    episode (its averages started at the first kept step), before its coefficient and ramp."""
+    from learned.extensions.phase_lock import PhaseLockAverages, joint_positions
+
+    avg = PhaseLockAverages(1, n_joints, tau=1.0)
+    q = joint_positions(nobs, n_joints)
+    return float(np.mean([avg.update(q[t][None], phase[t:t + 1])[0] for t in range(len(q))]))
+
+
 def episode(ctrl, omega: float, steps: int, skip: int, seed: int, norm=None) -> dict:
     from cpgbench import metrics
     from cpgbench.envs import make_env
@@ -102,7 +112,8 @@ def episode(ctrl, omega: float, steps: int, skip: int, seed: int, norm=None) -> 
            "joint_peak": jpeak, "joint_share_cycle": metrics.spectral_share(joints, DT, cyc),
            "joint_amplitude": float(np.mean(joints.std(0)) * np.sqrt(2)),
            "obs_var": float(nobs[len(nobs) // 2:].var(0).mean()),
-           "tracking_error": float(np.mean(err_l)) if err_l else float("nan")}
+           "tracking_error": float(np.mean(err_l)) if err_l else float("nan"),
+           "phase_lock_share": _phase_lock_share(nobs, phase, nj)}
     for name, ph in (("clock", phase), ("clock_half", phase / 2), ("clock_third", phase / 3), ("own", own)):
         out[f"obs_r2_{name}"], out[f"gain_{name}"] = _explained(np.angle(np.exp(1j * ph)), nobs)
     groups = {"body": slice(0, 8), "joints": slice(8, 8 + 2 * nj), "contacts": slice(8 + 2 * nj, None)}
@@ -194,10 +205,11 @@ def summarize(paths: list[str]) -> str:
                    "phase / of the gait's own phase (Hilbert phase of the joints' first principal component) explains "
                    "(fit on the first half, scored on the second); gain clock / own: that share times the mean "
                    "per-dimension variance, what a perfect clock-decoding gain (e_0 - e_c) would pay per step for this "
-                   "motion against this phase.\n")
+                   "motion against this phase; phase lock: what the phase-lock term (learned/extensions/phase_lock.py, "
+                   "tau 1 s) pays per step on average before its coefficient and ramp (— where not measured).\n")
         head = ["controller", "omega", "cycle", "stride", "action peak / share", "clipped", "joint peak / share",
                 "joint amp.", "tracking", "obs R2 clock / clock/2 / own", "obs R2 clock: body / joints / contacts",
-                "gain clock / own"]
+                "gain clock / own", "phase lock"]
         out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in closed:
             for x in r["rows"]:
@@ -209,7 +221,7 @@ def summarize(paths: list[str]) -> str:
                     f"{_f(x['obs_r2_clock'])} / {_f(x['obs_r2_clock_half'])} / {_f(x['obs_r2_own'])}",
                     f"{_f(x['obs_r2_clock_body'])} / {_f(x['obs_r2_clock_joints'])} / "
                     f"{_f(x['obs_r2_clock_contacts'])}",
-                    f"{_f(x['gain_clock'])} / {_f(x['gain_own'])}"]) + " |")
+                    f"{_f(x['gain_clock'])} / {_f(x['gain_own'])}", _f(x.get("phase_lock_share"))]) + " |")
         out.append("")
     if sweeps:
         out.append("Open loop (`--sweep`): a_j = sin(w t + phi_j) at full amplitude; joint amp. as above, joint share: "
