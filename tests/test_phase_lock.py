@@ -39,14 +39,35 @@ def test_motion_at_the_clock_has_share_one_less_the_floor():
     s = run_share(22.9, 22.9, amp=1.0)
     var = 0.5  # amp^2 / 2 per joint
     assert s[-1] == pytest.approx(var / (var + MOTION_FLOOR), abs=0.02)
-    assert s[: math.ceil(1.0 / CONTROL_DT) - 1].max() == 0.0  # nothing paid before one time constant
+    warm = math.ceil(1.0 / CONTROL_DT)
+    assert s[: warm - 1].max() == 0.0 and s[warm - 1] > 0.5  # paid from one time constant on
 
 
 def test_another_stride_beats_against_the_clock():
     # a 17 rad/s stride against a 22.9 rad/s clock, tau = 1 s: power share ~ 1 / (1 + (5.9 tau)^2) ~ 0.03
-    s = run_share(17.0, 22.9)[-300:]
-    assert s.mean() < 0.06
-    assert s.mean() == pytest.approx(1.0 / (1.0 + 5.9**2), abs=0.02)
+    s = run_share(17.0, 22.9, seconds=30.0)[-600:]
+    assert s.mean() == pytest.approx(0.5 / (0.5 + MOTION_FLOOR) / (1.0 + 5.9**2), abs=0.003)
+
+
+def test_the_averages_are_the_exactly_weighted_moments_of_the_history():
+    """Against the weights alpha (1 - alpha)^(n - k), normalized, over the whole history, by brute force: the
+    bias correction and the mean removal from the demodulated term included, on a noisy signal with an offset."""
+    rng = np.random.default_rng(0)
+    tau, n_joints = 1.0, 2
+    avg = PhaseLockAverages(1, n_joints, tau)
+    q = 0.4 + np.cumsum(rng.normal(0.0, 0.1, (250, n_joints)), 0)
+    phase = np.cumsum(rng.uniform(0.2, 0.5, 250))
+    alpha = CONTROL_DT / tau
+    for n in range(1, 251):
+        share = avg.update(q[n - 1][None], phase[n - 1 : n])[0]
+        if n in (61, 100, 250):
+            w = alpha * (1.0 - alpha) ** np.arange(n - 1, -1, -1)
+            w /= w.sum()
+            e = np.exp(-1j * phase[:n])
+            mean = w @ q[:n]
+            z = w @ (q[:n] * e[:, None]) - mean * (w @ e)
+            var = (w @ q[:n] ** 2 - mean**2).sum()
+            assert share == pytest.approx(2 * (np.abs(z) ** 2).sum() / (var + n_joints * MOTION_FLOOR), rel=1e-9)
 
 
 def test_standing_still_and_tremor_pay_nothing():
@@ -62,6 +83,11 @@ def test_reset_restarts_one_env_only():
     avg.reset(np.array([True, False]))
     share = avg.update(np.ones((2, 3)), np.zeros(2))
     assert share[0] == 0.0 and share[1] > 0.8
+    fresh = PhaseLockAverages(1, 3, 1.0)
+    fresh.update(np.ones((1, 3)), np.zeros(1))
+    for k in range(100):  # env 0 goes on as a fresh start would: every average was cleared, not just the count
+        q, ph = np.sin(17.0 * k * CONTROL_DT + np.zeros((2, 3))), np.full(2, 22.9 * k * CONTROL_DT)
+        assert avg.update(q, ph)[0] == pytest.approx(fresh.update(q[:1], ph[:1])[0], abs=1e-12)
 
 
 def test_joint_positions_read_either_robots_layout():
@@ -71,7 +97,7 @@ def test_joint_positions_read_either_robots_layout():
 
 
 def test_reward_follows_the_ramp_and_resets_at_episode_ends():
-    ext = PhaseLock(PhaseLockConfig(coef=2.0), HC)
+    ext = PhaseLock(PhaseLockConfig(coef=3.0), HC)
     ext.reset(2)
     obs = np.zeros((2, 26))
     for k in range(100):
@@ -79,8 +105,8 @@ def test_reward_follows_the_ramp_and_resets_at_episode_ends():
         obs[:, 8:20:2] = np.cos(22.9 * t)
         clock = torch.tensor([[math.cos(22.9 * t), math.sin(22.9 * t)]] * 2).repeat(1, 13)
         done = np.array([k == 99, False])
-        r = ext.reward(None, Step(omega=torch.ones(2, 1), clock_next=clock, next_obs=obs, weight=0.5, done=done))
-    assert r[0] == pytest.approx(r[1]) and r[1] == pytest.approx(2.0 * 0.5 * 0.5 / 0.55, abs=0.05)
+        r = ext.reward(None, Step(omega=torch.ones(2, 1), clock_next=clock, next_obs=obs, weight=0.25, done=done))
+    assert r[0] == pytest.approx(r[1]) and r[1] == pytest.approx(3.0 * 0.25 * 0.5 / 0.55, abs=0.02)
     assert ext.avg.steps.tolist() == [0, 100]
     assert ext.rollout_log(100)["phase_share"] > 0.0 and ext.rollout_log(100)["phase_share"] == 0.0
 
@@ -96,6 +122,8 @@ def test_config_checks_and_round_trip():
         PhaseLockConfig(tau=0.001)
     with pytest.raises(CpgbenchError, match="needs the clock recipe"):
         TrainConfig(env_id=HC, phase_lock=PhaseLockConfig())
+    with pytest.raises(CpgbenchError, match="needs beta > 0"):
+        TrainConfig(**{**LOCK, "beta": 0.0}, phase_lock=PhaseLockConfig())
     with pytest.raises(CpgbenchError, match="unknown phase_lock keys: width"):
         TrainConfig.from_dict({**cfg.to_dict(), "phase_lock": {"coef": 1.0, "width": 2}})
     with pytest.raises(CpgbenchError, match="phase_lock.coef"):
@@ -126,11 +154,12 @@ def test_the_flag_sets_the_term_and_bad_use_is_a_one_line_error(tmp_path):
 
 @pytest.mark.slow
 def test_a_short_run_pays_and_logs_the_share_and_resumes_exactly(tmp_path):
+    # two rollouts per segment: the averages carry over a rollout's end and restart at the re-seeding after a checkpoint
     args = ["--env", HC, "--warmup", 0, 0, "--phase-lock", 1, "--num-envs", 2, "--n-steps", 128,
-            "--minibatches", 4, "--epochs", 2, "--checkpoint-every", 1, "--workers", 0]
+            "--minibatches", 4, "--epochs", 2, "--checkpoint-every", 2, "--workers", 0]
     full, half = tmp_path / "full", tmp_path / "half"
-    for extra in (["--timesteps", 512, "--out", full], ["--timesteps", 256, "--out", half],
-                  ["--timesteps", 512, "--out", half, "--resume"]):
+    for extra in (["--timesteps", 1024, "--out", full], ["--timesteps", 512, "--out", half],
+                  ["--timesteps", 1024, "--out", half, "--resume"]):
         p = run_script("train_learned", *args, *extra)
         assert p.returncode == 0, p.stderr[-2000:]
     a = torch.load(full / "checkpoint.pt", weights_only=True)

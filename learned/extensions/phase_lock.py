@@ -11,11 +11,13 @@ with time constant ``tau`` (s) demodulate each joint's normalized position q_j a
     Z_j = <q_j e^{-i phi}> - <q_j> <e^{-i phi}>,   v_j = <q_j^2> - <q_j>^2     (<.>: the bias-corrected average)
     share = 2 sum_j |Z_j|^2 / (sum_j v_j + J * MOTION_FLOOR)  in [0, 1]
 
-and each step pays ``coef * ramp * share`` once the episode has run ``tau`` (one time constant; 0 before).  A
-joint moving as A cos(phi + theta) has share 1; a stride at another frequency w' beats against the clock and its
-share falls as 1 / (1 + ((w - w') tau)^2) (at tau = 1 s: 0.03 for 17 against 22.9 rad/s); standing still, or a
-tremor below the motion floor, pays ~0.  The averages restart with each episode and at every re-seeding of the
-envs (:meth:`Extension.reset`), so an exact resume stays exact.
+and each step pays ``coef * ramp * share`` once the episode has run ``tau`` (one time constant; 0 before).  Joints
+moving as A cos(phi + theta_j) have share (A^2 / 2) / (A^2 / 2 + MOTION_FLOOR) (0.91 at A = 1); a stride at
+another frequency w' beats against the clock, and once the averages are a few ``tau`` old its share falls by
+1 / (1 + ((w - w') tau)^2) (at tau = 1 s: 0.03 for 17 against 22.9 rad/s; more early in an episode, and a stride
+whose harmonic falls on w keeps that harmonic's share); standing still, or a tremor below the motion floor, pays
+~0.  The averages restart with each episode and at every re-seeding of the envs (:meth:`Extension.reset`), so an
+exact resume stays exact.
 """
 
 from __future__ import annotations
@@ -66,15 +68,13 @@ class PhaseLockAverages:
         self.alpha = dt / tau
         self.warm = int(math.ceil(tau / dt))
         self.n_joints = n_joints
-        self.reset(np.ones(n_envs, dtype=bool))
+        n, j = n_envs, n_joints
+        self.w, self.steps = np.zeros(n), np.zeros(n, dtype=int)  # the averages' total weight; steps averaged
+        self.q, self.q2, self.z = np.zeros((n, j)), np.zeros((n, j)), np.zeros((n, j), dtype=complex)
+        self.e = np.zeros(n, dtype=complex)
 
     def reset(self, which: np.ndarray) -> None:
         """Restart the averages of the envs where ``which`` is true (an episode begins there)."""
-        n, j = len(which), self.n_joints
-        if not hasattr(self, "q"):
-            self.w, self.steps = np.zeros(n), np.zeros(n, dtype=int)
-            self.q, self.q2, self.z = np.zeros((n, j)), np.zeros((n, j)), np.zeros((n, j), dtype=complex)
-            self.e = np.zeros(n, dtype=complex)
         for a in (self.w, self.steps, self.q, self.q2, self.z, self.e):
             a[which] = 0
 
