@@ -573,3 +573,19 @@ def test_the_middle_first_curriculum_passes_on_seed_1_and_fails_on_seed_2():
     worst = [round(v["min_progress"]) for v in per.values()]
     assert min(worst) >= 500
     assert f"| seed 1, omega 15 first | 1.966M | {' / '.join(f'{w:,}' for w in worst)} | " in readme
+
+
+def test_the_phase_lock_share_tells_the_stored_gaits_apart():
+    """research/halfcheetah/seeds/README.md, a term that pays for motion at the clock's frequency: the quoted
+    ranges of the share on and off the cycle (the stride within 10 % of it), and the table's rows, from the stored
+    motion.py measurements."""
+    d = os.path.join(RESEARCH, "halfcheetah")
+    readme = open(os.path.join(d, "seeds", "README.md")).read()
+    on, off = [], []
+    for run in ("hc-cvae-gain4-s1", "hc-cvae-gain4-s2", "hc-cvae-mid-s1", "hc-cvae-mid-s2"):
+        rows = json.load(open(os.path.join(d, "phase-lock", f"{run}.json")))["rows"]
+        for r in rows:
+            (on if abs(r["stride_omega"] / r["cycle_omega"] - 1.0) <= 0.10 else off).append(r["phase_lock_share"])
+        assert " / ".join(f"{r['phase_lock_share']:.2f}" for r in rows) in readme.split(f"| {run} (")[1].split("\n")[0]
+    quoted = f"would pay {min(on):.2f}-{max(on):.2f} per step, off it {min(off):.2f}-{max(off):.2f}"
+    assert quoted in readme.replace("\n", " ") and min(on) > max(off)
