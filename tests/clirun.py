@@ -29,3 +29,29 @@ def run_script(name: str, *args, cwd=None) -> subprocess.CompletedProcess:
     finally:
         os.chdir(here)
     return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())
+
+
+TIMING_COLUMNS = {"wall_s", "env_steps_per_s", "collect_s", "update_s"}
+
+
+def train_split_and_resumed(tmp_path, args: list, steps: int) -> tuple[dict, list[dict]]:
+    """``train_learned.py ARGS`` for ``steps`` in one go and in two halves (the second with ``--resume``): asserts
+    both end with the same weights and the same progress.csv but for its timing columns; returns the run's
+    checkpoint and its progress rows."""
+    import csv
+
+    import torch
+
+    full, half = tmp_path / "full", tmp_path / "half"
+    for extra in (["--timesteps", steps, "--out", full], ["--timesteps", steps // 2, "--out", half],
+                  ["--timesteps", steps, "--out", half, "--resume"]):
+        p = run_script("train_learned", *args, *extra)
+        assert p.returncode == 0, p.stderr[-2000:]
+    a = torch.load(full / "checkpoint.pt", weights_only=True)
+    b = torch.load(half / "checkpoint.pt", weights_only=True)
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
+    ra, rb = (list(csv.DictReader(open(d / "progress.csv"))) for d in (full, half))
+    assert [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in ra] == \
+        [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rb]
+    return a, ra

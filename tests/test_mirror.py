@@ -1,7 +1,6 @@
 """The mirror-symmetry term (learned/extensions/mirror.py): its maps against the simulator's model and physics, the
 loss, its config and flag, and a short training run that logs it and resumes exactly."""
 
-import csv
 import json
 import math
 
@@ -9,7 +8,7 @@ import numpy as np
 import pybullet
 import pytest
 import torch
-from clirun import run_script
+from clirun import run_script, train_split_and_resumed
 
 from cpgbench.envs import joint_limits, make_env
 from cpgbench.errors import CpgbenchError
@@ -374,19 +373,7 @@ def test_the_flag_reaches_the_config_and_halfcheetah_is_a_one_line_error(tmp_pat
 def test_a_short_run_logs_the_term_and_resumes_exactly(tmp_path):
     args = ["--recipe", "clock", "--warmup", 0, 0, "--omegas", 10, 25, "--mirror", 1, "--num-envs", 2,
             "--n-steps", 64, "--minibatches", 4, "--epochs", 2, "--checkpoint-every", 1, "--workers", 0]
-    full, half = tmp_path / "full", tmp_path / "half"
-    for extra in (["--timesteps", 256, "--out", full], ["--timesteps", 128, "--out", half],
-                  ["--timesteps", 256, "--out", half, "--resume"]):
-        p = run_script("train_learned", *args, *extra)
-        assert p.returncode == 0, p.stderr[-2000:]
-    a = torch.load(full / "checkpoint.pt", weights_only=True)
-    b = torch.load(half / "checkpoint.pt", weights_only=True)
+    a, ra = train_split_and_resumed(tmp_path, args, 256)
     assert a["config"]["mirror"] == {"coef": 1.0, "clock_shift": math.pi}
-    for k in a["model"]:
-        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
-    timing = {"wall_s", "env_steps_per_s", "collect_s", "update_s"}
-    ra, rb = (list(csv.DictReader(open(d / "progress.csv"))) for d in (full, half))
-    assert [r["update"] for r in rb] == ["1", "2"]
+    assert [r["update"] for r in ra] == ["1", "2"]
     assert all(0 < float(r["mirror_loss"]) < float("inf") for r in ra)
-    assert [{k: v for k, v in r.items() if k not in timing} for r in ra] == \
-        [{k: v for k, v in r.items() if k not in timing} for r in rb]

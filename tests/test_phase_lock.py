@@ -3,13 +3,12 @@ config and its place in a training run."""
 
 from __future__ import annotations
 
-import csv
 import math
 
 import numpy as np
 import pytest
 import torch
-from clirun import run_script
+from clirun import run_script, train_split_and_resumed
 
 from cpgbench.errors import CpgbenchError
 from cpgbench.robots import CONTROL_DT
@@ -157,18 +156,6 @@ def test_a_short_run_pays_and_logs_the_share_and_resumes_exactly(tmp_path):
     # two rollouts per segment: the averages carry over a rollout's end and restart at the re-seeding after a checkpoint
     args = ["--env", HC, "--warmup", 0, 0, "--phase-lock", 1, "--num-envs", 2, "--n-steps", 128,
             "--minibatches", 4, "--epochs", 2, "--checkpoint-every", 2, "--workers", 0]
-    full, half = tmp_path / "full", tmp_path / "half"
-    for extra in (["--timesteps", 1024, "--out", full], ["--timesteps", 512, "--out", half],
-                  ["--timesteps", 1024, "--out", half, "--resume"]):
-        p = run_script("train_learned", *args, *extra)
-        assert p.returncode == 0, p.stderr[-2000:]
-    a = torch.load(full / "checkpoint.pt", weights_only=True)
-    b = torch.load(half / "checkpoint.pt", weights_only=True)
+    a, ra = train_split_and_resumed(tmp_path, args, 1024)
     assert a["config"]["phase_lock"] == {"coef": 1.0, "tau": 1.0}
-    for k in a["model"]:
-        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
-    timing = {"wall_s", "env_steps_per_s", "collect_s", "update_s"}
-    ra, rb = (list(csv.DictReader(open(d / "progress.csv"))) for d in (full, half))
-    assert all(0.0 < float(r["phase_share"]) <= 1.0 for r in ra)
-    assert [{k: v for k, v in r.items() if k not in timing} for r in ra] == \
-        [{k: v for k, v in r.items() if k not in timing} for r in rb]
+    assert len(ra) == 4 and all(0.0 < float(r["phase_share"]) <= 1.0 for r in ra)
