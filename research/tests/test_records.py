@@ -537,24 +537,25 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     got = {at: ec.agreement([r for r in stored["rows"] if r["at"] == at]) for at in ("0.491M", "0.860M")}
     # with hc-cvae-first-s3, hc-cvae-beta3-s1, hc-cvae-2v-s1 (predicted to fail) and hc-cvae-2v-s3 (predicted to
     # pass), each predicted before it was judged: the last one is the rule's one miss
-    # and the middle-first curriculum's seeds 1 (predicted to pass) and 2 (predicted to fail), as predicted
-    assert got["0.860M"] == {"on_pass": 5, "on_fail": 1, "off_pass": 0, "off_fail": 13}
-    assert got["0.491M"] == {"on_pass": 2, "on_fail": 3, "off_pass": 3, "off_fail": 11}
+    # and the middle-first curriculum's seeds 1 (predicted to pass) and 2 (predicted to fail), as predicted, and the
+    # phase-lock term's seed 1 (predicted to pass), as predicted
+    assert got["0.860M"] == {"on_pass": 6, "on_fail": 1, "off_pass": 0, "off_fail": 13}
+    assert got["0.491M"] == {"on_pass": 3, "on_fail": 3, "off_pass": 3, "off_fail": 11}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
     assert late["hc-cvae-mid-s1"] == (True, True) and late["hc-cvae-mid-s2"] == (False, False)
+    assert late["hc-cvae-lock-s1"] == (True, True)
     # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3, the middle-first
-    # curriculum's seeds 3-5 and the phase-lock term's seeds 2-3 (at coefficients 1 and 5), all off the cycle; the
-    # phase-lock term's seed 1 on it, its verdict pending
+    # curriculum's seeds 3-5 and the phase-lock term's seeds 2-3 (at coefficients 1 and 5), all off the cycle
     assert {r: v for r, v in late.items() if v[1] is None} == {
-        **{r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3", "hc-cvae-mid-s3",
-                                      "hc-cvae-mid-s4", "hc-cvae-mid-s5", "hc-cvae-lock-s2", "hc-cvae-lock-s3",
-                                      "hc-cvae-lock5-s2", "hc-cvae-lock5-s3")},
-        "hc-cvae-lock-s1": (True, None)}
+        r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3", "hc-cvae-mid-s3",
+                                   "hc-cvae-mid-s4", "hc-cvae-mid-s5", "hc-cvae-lock-s2", "hc-cvae-lock-s3",
+                                   "hc-cvae-lock5-s2", "hc-cvae-lock5-s3")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
+    assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
@@ -592,3 +593,18 @@ def test_the_phase_lock_share_tells_the_stored_gaits_apart():
         assert " / ".join(f"{r['phase_lock_share']:.2f}" for r in rows) in readme.split(f"| {run} (")[1].split("\n")[0]
     quoted = f"would pay {min(on):.2f}-{max(on):.2f} per step, off it {min(off):.2f}-{max(off):.2f}"
     assert quoted in readme.replace("\n", " ") and min(on) > max(off)
+
+
+def test_the_phase_lock_term_passes_on_seed_1_as_predicted():
+    """research/halfcheetah/seeds/README.md, the phase-lock term: seed 1 chooses 1.966M and passes held-out with the
+    quoted worst cases at omega 10-25; it ran the default procedure with the term at coefficient 1."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    readme = open(os.path.join(d, "README.md")).read()
+    sel = json.load(open(os.path.join(d, "hc-cvae-lock-s1", "selection.json")))
+    assert sel["chosen"] == "hc-cvae-lock-s1-1.966M" and sel["passes_heldout"]
+    assert sel["configs"] and all(c["phase_lock"] == {"coef": 1.0, "tau": 1.0} and c["first_omegas"] == []
+                                  and c["omegas"] == [10.0, 15.0, 20.0, 25.0] for c in sel["configs"].values())
+    per = json.load(open(os.path.join(d, "hc-cvae-lock-s1", "heldout.json")))["runs"][0]["per_omega"]
+    worst = [round(v["min_progress"]) for v in per.values()]
+    assert min(worst) >= 500
+    assert f"| seed 1, phase-lock term | 1.966M | {' / '.join(f'{w:,}' for w in worst)} | " in readme
