@@ -13,9 +13,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError, check_omega
 from cpgbench.oscillator import FORMS, R0
-from learned.extensions.clock_decode import ClockDecodeConfig
-from learned.extensions.mirror import MirrorConfig
-from learned.extensions.phase_lock import PhaseLockConfig
+from learned.extensions import EXTENSION_CONFIGS, ClockDecodeConfig, MirrorConfig, PhaseLockConfig
 
 CONFIG_VERSION = 2
 VARIANTS = ("cvae", "vae", "mlp")
@@ -262,10 +260,6 @@ class TrainConfig:
         """A config stored by this or an older version (checkpoints, config.json): :func:`migrate_config`, then
         :meth:`from_dict`."""
         return TrainConfig.from_dict(migrate_config(d))
-
-
-# each extension's config field and its class (learned/extensions): None in a config = off
-EXTENSION_CONFIGS = {"clock_decode": ClockDecodeConfig, "mirror": MirrorConfig, "phase_lock": PhaseLockConfig}
 
 
 # ---------------------------------------------------------------------------------------------- migration

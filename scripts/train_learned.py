@@ -124,7 +124,7 @@ def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
 def config_from_args(a: argparse.Namespace):
     from cpgbench.errors import CpgbenchError
     from learned.config import table_defaults
-    from learned.extensions import ClockDecodeConfig, MirrorConfig, PhaseLockConfig
+    from learned.extensions import EXTENSION_CONFIGS
 
     over = {k: getattr(a, k) for k in PLAIN_FIELDS}
     over.update({k: getattr(a, k) for k in RECIPE_FIELDS if getattr(a, k) is not None})
@@ -138,12 +138,10 @@ def config_from_args(a: argparse.Namespace):
         raise CpgbenchError("--first-omegas and --first-omegas-until go together")
     if a.first_omegas is not None:
         over.update(first_omegas=tuple(a.first_omegas), first_omegas_until=a.first_omegas_until)
-    if a.clock_decode is not None:
-        over["clock_decode"] = ClockDecodeConfig(coef=a.clock_decode) if a.clock_decode != 0 else None
-    if a.mirror is not None:
-        over["mirror"] = MirrorConfig(coef=a.mirror) if a.mirror != 0 else None
-    if a.phase_lock is not None:
-        over["phase_lock"] = PhaseLockConfig(coef=a.phase_lock) if a.phase_lock != 0 else None
+    for name, kind in EXTENSION_CONFIGS.items():  # --clock-decode, --mirror, --phase-lock COEF: 0 = off
+        coef = getattr(a, name)
+        if coef is not None:
+            over[name] = kind(coef=coef) if coef != 0 else None
     return table_defaults(a.env, a.variant, a.recipe, **over)
 
 

@@ -25,6 +25,8 @@ import os
 import numpy as np
 from cpgbench_scripts._cli import load_controller, run
 
+from learned.extensions.phase_lock import joint_positions
+
 HARMONICS = 4
 
 
@@ -54,7 +56,7 @@ def _explained(phase: np.ndarray, x: np.ndarray) -> tuple[float, float]:
 def _phase_lock_share(nobs: np.ndarray, phase: np.ndarray, n_joints: int) -> float:
     """What the phase-lock term (learned/extensions/phase_lock.py, tau 1 s) pays on average per step over this
     episode (its averages started at the first kept step), before its coefficient and ramp."""
-    from learned.extensions.phase_lock import PhaseLockAverages, joint_positions
+    from learned.extensions.phase_lock import PhaseLockAverages
 
     avg = PhaseLockAverages(1, n_joints, tau=1.0)
     q = joint_positions(nobs, n_joints)
@@ -96,7 +98,7 @@ def episode(ctrl, omega: float, steps: int, skip: int, seed: int, norm=None) -> 
     nj = acts.shape[1]
     norm = norm or ctrl.norm
     nobs = norm.obs(obs_a)
-    joints = obs_a[:, 8:8 + 2 * nj:2]  # scaled joint positions
+    joints = joint_positions(obs_a, nj)  # scaled joint positions
     feet = obs_a[:, 8 + 2 * nj:][:, list(robot.limb_index)] > 0.5
     cyc = float(ctrl.cycle_omega(omega))
     stride = metrics.stride_frequency(feet, DT)
@@ -175,7 +177,7 @@ def sweep_row(env_id: str, pattern: list[float], w: float, steps: int, skip: int
         env.close()
     o = np.array(obs_l)
     nj = len(pattern)
-    joints = o[:, 8:8 + 2 * nj:2]
+    joints = joint_positions(o, nj)
     feet = o[:, 8 + 2 * nj:][:, list(robot.limb_index)] > 0.5
     return {"drive_omega": float(w), "steps": n, "fell": fell, "progress": progress,
             "joint_amplitude": float(np.mean(joints.std(0)) * np.sqrt(2)),
