@@ -561,6 +561,15 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
 
 
+def _assert_walks_as_quoted(d: str, run: str, row: str, readme: str) -> None:
+    """``run``'s held-out worst-case progress is >= 500 at every checked omega, and the README's row starting
+    ``row`` quotes it."""
+    per = json.load(open(os.path.join(d, run, "heldout.json")))["runs"][0]["per_omega"]
+    worst = [round(v["min_progress"]) for v in per.values()]
+    assert min(worst) >= 500
+    assert f"{row}{' / '.join(f'{w:,}' for w in worst)} | " in readme
+
+
 def test_the_middle_first_curriculum_passes_on_seed_1_and_fails_on_seed_2():
     """research/halfcheetah/seeds/README.md, a curriculum at the middle omega first: seed 1 chooses 1.966M and
     passes held-out with the quoted worst cases at omega 10-25; seed 2 chooses nothing; both ran with p(omega) =
@@ -573,10 +582,7 @@ def test_the_middle_first_curriculum_passes_on_seed_1_and_fails_on_seed_2():
     for sel in (one, two):
         assert sel["configs"] and all(c["first_omegas"] == [15.0] and c["first_omegas_until"] == 0.25
                                       for c in sel["configs"].values())
-    per = json.load(open(os.path.join(d, "hc-cvae-mid-s1", "heldout.json")))["runs"][0]["per_omega"]
-    worst = [round(v["min_progress"]) for v in per.values()]
-    assert min(worst) >= 500
-    assert f"| seed 1, omega 15 first | 1.966M | {' / '.join(f'{w:,}' for w in worst)} | " in readme
+    _assert_walks_as_quoted(d, "hc-cvae-mid-s1", "| seed 1, omega 15 first | 1.966M | ", readme)
 
 
 def test_the_phase_lock_share_tells_the_stored_gaits_apart():
@@ -604,7 +610,4 @@ def test_the_phase_lock_term_passes_on_seed_1_as_predicted():
     assert sel["chosen"] == "hc-cvae-lock-s1-1.966M" and sel["passes_heldout"]
     assert sel["configs"] and all(c["phase_lock"] == {"coef": 1.0, "tau": 1.0} and c["first_omegas"] == []
                                   and c["omegas"] == [10.0, 15.0, 20.0, 25.0] for c in sel["configs"].values())
-    per = json.load(open(os.path.join(d, "hc-cvae-lock-s1", "heldout.json")))["runs"][0]["per_omega"]
-    worst = [round(v["min_progress"]) for v in per.values()]
-    assert min(worst) >= 500
-    assert f"| seed 1, phase-lock term | 1.966M | {' / '.join(f'{w:,}' for w in worst)} | " in readme
+    _assert_walks_as_quoted(d, "hc-cvae-lock-s1", "| seed 1, phase-lock term | 1.966M | ", readme)
