@@ -16,6 +16,9 @@ from dataclasses import dataclass
 
 # the control step of both robots (s): the stock env's 4 physics sub-steps of 0.004125 s per action
 CONTROL_DT = 0.0165
+# the stock observation of both robots: these body terms [z - z0, sin(angle), cos(angle), 0.3 vx, 0.3 vy, 0.3 vz,
+# roll, pitch], then (normalized position, 0.1 velocity) per joint in action order, then a contact flag per foot
+BODY_TERMS = 8
 
 
 @dataclass(frozen=True)
@@ -28,6 +31,25 @@ class RobotSpec:
     limb_names: tuple[str, ...]  # the contacts the gait metric counts touchdowns of
     power: float
     power_coef: tuple[float, ...]
+
+    def __post_init__(self):
+        if self.obs_dim != BODY_TERMS + 2 * self.action_dim + len(self.foot_names):
+            raise ValueError(f"{self.env_id}: obs_dim {self.obs_dim} is not the stock observation's layout")
+
+    @property
+    def joint_slice(self) -> slice:
+        """The joints' (position, velocity) pairs in the observation."""
+        return slice(BODY_TERMS, BODY_TERMS + 2 * self.action_dim)
+
+    @property
+    def joint_position_slice(self) -> slice:
+        """The joints' normalized positions (in [-1, 1] between the limits) in the observation, in action order."""
+        return slice(BODY_TERMS, BODY_TERMS + 2 * self.action_dim, 2)
+
+    @property
+    def contact_slice(self) -> slice:
+        """The feet's contact flags in the observation (the previous step's), in ``foot_names``' order."""
+        return slice(BODY_TERMS + 2 * self.action_dim, self.obs_dim)
 
     @property
     def max_torque(self) -> tuple[float, ...]:

@@ -88,6 +88,27 @@ def test_info_contacts_are_this_steps_and_torques_are_applied():
 
 
 @pytest.mark.sim
+@pytest.mark.parametrize("env_id", SUPPORTED_ENVS)
+def test_observation_layout_is_the_simulators(env_id):
+    """RobotSpec's slices read the stock observation: the joints' positions normalized between the limits and
+    their velocities as the simulator has them after the step, the feet's contacts of the step before."""
+    spec, (lo, hi) = robot_spec(env_id), joint_limits(env_id)
+    env = make_env(env_id)
+    env.reset(seed=0)
+    rng = np.random.default_rng(3)
+    prev = None
+    for _ in range(50):
+        obs, _, _, _, info = env.step(rng.uniform(-1, 1, spec.action_dim).astype(np.float32))
+        q = 2.0 * (info["joint_pos"] - 0.5 * (lo + hi)) / (hi - lo)
+        np.testing.assert_allclose(obs[spec.joint_position_slice], np.clip(q, -5, 5), atol=1e-5)
+        np.testing.assert_allclose(obs[spec.joint_slice][1::2], np.clip(0.1 * info["joint_vel"], -5, 5), atol=1e-5)
+        if prev is not None:
+            assert np.array_equal(obs[spec.contact_slice], prev)
+        prev = info["contacts"]
+    assert spec.contact_slice.stop == len(obs) == spec.obs_dim
+
+
+@pytest.mark.sim
 def test_position_control_tracks_targets_with_explicit_force():
     env = make_env("AntBulletEnv-v0", control="position", position_gain=0.5)
     env.reset(seed=0)

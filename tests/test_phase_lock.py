@@ -14,7 +14,7 @@ from cpgbench.errors import CpgbenchError
 from cpgbench.robots import CONTROL_DT
 from learned.config import TrainConfig
 from learned.extensions import PhaseLock, PhaseLockConfig, Step, make_extensions
-from learned.extensions.phase_lock import MOTION_FLOOR, PhaseLockAverages, joint_positions
+from learned.extensions.phase_lock import MOTION_FLOOR, PhaseLockAverages
 
 HC = "HalfCheetahBulletEnv-v0"
 LOCK = dict(env_id=HC, variant="cvae", recipe="clock", beta=1.0, oscillator="angular")
@@ -87,12 +87,6 @@ def test_reset_restarts_one_env_only():
     for k in range(100):  # env 0 goes on as a fresh start would: every average was cleared, not just the count
         q, ph = np.sin(17.0 * k * CONTROL_DT + np.zeros((2, 3))), np.full(2, 22.9 * k * CONTROL_DT)
         assert avg.update(q, ph)[0] == pytest.approx(fresh.update(q[:1], ph[:1])[0], abs=1e-12)
-
-
-def test_joint_positions_read_either_robots_layout():
-    obs = np.arange(26.0)
-    assert joint_positions(obs, 6).tolist() == [8, 10, 12, 14, 16, 18]
-    assert joint_positions(np.arange(28.0), 8).tolist() == [8, 10, 12, 14, 16, 18, 20, 22]
 
 
 def test_reward_follows_the_ramp_and_resets_at_episode_ends():

@@ -39,6 +39,7 @@ import numpy as np
 import torch
 
 from cpgbench.errors import CpgbenchError
+from cpgbench.robots import ANT, BODY_TERMS
 from learned.extensions.base import Extension
 
 MIRROR_ENV = "AntBulletEnv-v0"
@@ -47,9 +48,10 @@ ACTION_PERM = (6, 7, 4, 5, 2, 3, 0, 1)
 ACTION_SIGN = (-1.0, 1.0, -1.0, 1.0, -1.0, 1.0, -1.0, 1.0)
 # the body terms [z - z0, sin(angle), cos(angle), 0.3 vx, 0.3 vy, 0.3 vz, roll, pitch]
 _BODY_SIGN = (1.0, -1.0, 1.0, 1.0, -1.0, 1.0, -1.0, 1.0)
-# the observation: 8 body terms, 8 joints as (normalized position, 0.1 velocity) pairs, 4 foot contacts
-OBS_PERM = (tuple(range(8)) + tuple(8 + 2 * ACTION_PERM[i] + k for i in range(8) for k in (0, 1))
-            + tuple(24 + ACTION_PERM[2 * leg] // 2 for leg in range(4)))
+# the observation (cpgbench.robots.BODY_TERMS): the body terms, the 8 joints' (position, velocity) pairs, 4 contacts
+_J, _C = ANT.joint_slice.start, ANT.contact_slice.start
+OBS_PERM = (tuple(range(BODY_TERMS)) + tuple(_J + 2 * ACTION_PERM[i] + k for i in range(8) for k in (0, 1))
+            + tuple(_C + ACTION_PERM[2 * leg] // 2 for leg in range(4)))
 OBS_SIGN = _BODY_SIGN + tuple(ACTION_SIGN[i] for i in range(8) for _ in (0, 1)) + (1.0,) * 4
 
 

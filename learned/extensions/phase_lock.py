@@ -32,13 +32,7 @@ from cpgbench.errors import CpgbenchError
 from cpgbench.robots import CONTROL_DT
 from learned.extensions.base import Extension, Step
 
-BODY_TERMS = 8  # the observation: 8 body terms, then (position, 0.1 velocity) per joint, then the foot contacts
 MOTION_FLOOR = 0.05  # per joint, in normalized-position variance: motion below it is not paid for
-
-
-def joint_positions(obs: np.ndarray, n_joints: int) -> np.ndarray:
-    """The joints' positions in an observation (either robot's layout, :data:`BODY_TERMS`)."""
-    return np.asarray(obs)[..., BODY_TERMS:BODY_TERMS + 2 * n_joints:2]
 
 
 @dataclass(frozen=True)
@@ -100,7 +94,8 @@ class PhaseLock(Extension):
 
     def __init__(self, cfg: PhaseLockConfig, env_id: str):
         self.cfg = cfg
-        self.n_joints = robot_spec(env_id).action_dim
+        self.robot = robot_spec(env_id)
+        self.n_joints = self.robot.action_dim
         self.avg: PhaseLockAverages | None = None
         self._share_sum = 0.0
 
@@ -111,7 +106,8 @@ class PhaseLock(Extension):
         if self.avg is None:
             raise CpgbenchError("the phase-lock term needs Extension.reset before the first step")
         c = step.clock_next.numpy()
-        share = self.avg.update(joint_positions(step.next_obs, self.n_joints), np.arctan2(c[:, 1], c[:, 0]))
+        q = np.asarray(step.next_obs)[..., self.robot.joint_position_slice]
+        share = self.avg.update(q, np.arctan2(c[:, 1], c[:, 0]))
         self.avg.reset(step.done)
         self._share_sum += float(share.mean())
         return self.cfg.coef * step.weight * share

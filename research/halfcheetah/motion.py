@@ -25,8 +25,6 @@ import os
 import numpy as np
 from cpgbench_scripts._cli import load_controller, run
 
-from learned.extensions.phase_lock import joint_positions
-
 HARMONICS = 4
 
 
@@ -53,21 +51,21 @@ def _explained(phase: np.ndarray, x: np.ndarray) -> tuple[float, float]:
     return r2, r2 * var
 
 
-def _phase_lock_share(nobs: np.ndarray, phase: np.ndarray, n_joints: int) -> float:
+def _phase_lock_share(nobs: np.ndarray, phase: np.ndarray, robot) -> float:
     """What the phase-lock term (learned/extensions/phase_lock.py, tau 1 s) pays on average per step over this
     episode (its averages started at the first kept step), before its coefficient and ramp."""
     from learned.extensions.phase_lock import PhaseLockAverages
 
-    avg = PhaseLockAverages(1, n_joints, tau=1.0)
-    q = joint_positions(nobs, n_joints)
+    avg = PhaseLockAverages(1, robot.action_dim, tau=1.0)
+    q = nobs[:, robot.joint_position_slice]
     return float(np.mean([avg.update(q[t][None], phase[t:t + 1])[0] for t in range(len(q))]))
 
 
 def episode(ctrl, omega: float, steps: int, skip: int, seed: int, norm=None) -> dict:
     from cpgbench import metrics
     from cpgbench.envs import make_env
+    from cpgbench.robots import BODY_TERMS, ROBOTS
     from cpgbench.robots import CONTROL_DT as DT
-    from cpgbench.robots import ROBOTS
 
     robot = ROBOTS[ctrl.env_id]
     env = make_env(ctrl.env_id, max_episode_steps=None, **ctrl.env_kwargs())
@@ -95,11 +93,10 @@ def episode(ctrl, omega: float, steps: int, skip: int, seed: int, norm=None) -> 
     finally:
         env.close()
     obs_a, acts, phase = np.array(obs_l), np.array(act_l), np.unwrap(np.array(ph_l))
-    nj = acts.shape[1]
     norm = norm or ctrl.norm
     nobs = norm.obs(obs_a)
-    joints = joint_positions(obs_a, nj)  # scaled joint positions
-    feet = obs_a[:, 8 + 2 * nj:][:, list(robot.limb_index)] > 0.5
+    joints = obs_a[:, robot.joint_position_slice]  # scaled joint positions
+    feet = obs_a[:, robot.contact_slice][:, list(robot.limb_index)] > 0.5
     cyc = float(ctrl.cycle_omega(omega))
     stride = metrics.stride_frequency(feet, DT)
     jpeak = metrics.spectral_peak(joints, DT)
@@ -115,10 +112,10 @@ def episode(ctrl, omega: float, steps: int, skip: int, seed: int, norm=None) -> 
            "joint_amplitude": float(np.mean(joints.std(0)) * np.sqrt(2)),
            "obs_var": float(nobs[len(nobs) // 2:].var(0).mean()),
            "tracking_error": float(np.mean(err_l)) if err_l else float("nan"),
-           "phase_lock_share": _phase_lock_share(nobs, phase, nj)}
+           "phase_lock_share": _phase_lock_share(nobs, phase, robot)}
     for name, ph in (("clock", phase), ("clock_half", phase / 2), ("clock_third", phase / 3), ("own", own)):
         out[f"obs_r2_{name}"], out[f"gain_{name}"] = _explained(np.angle(np.exp(1j * ph)), nobs)
-    groups = {"body": slice(0, 8), "joints": slice(8, 8 + 2 * nj), "contacts": slice(8 + 2 * nj, None)}
+    groups = {"body": slice(0, BODY_TERMS), "joints": robot.joint_slice, "contacts": robot.contact_slice}
     for g, sl in groups.items():
         out[f"obs_r2_clock_{g}"] = _explained(np.angle(np.exp(1j * phase)), nobs[:, sl])[0]
         out[f"obs_r2_own_{g}"] = _explained(own, nobs[:, sl])[0]
@@ -176,9 +173,8 @@ def sweep_row(env_id: str, pattern: list[float], w: float, steps: int, skip: int
     finally:
         env.close()
     o = np.array(obs_l)
-    nj = len(pattern)
-    joints = joint_positions(o, nj)
-    feet = o[:, 8 + 2 * nj:][:, list(robot.limb_index)] > 0.5
+    joints = o[:, robot.joint_position_slice]
+    feet = o[:, robot.contact_slice][:, list(robot.limb_index)] > 0.5
     return {"drive_omega": float(w), "steps": n, "fell": fell, "progress": progress,
             "joint_amplitude": float(np.mean(joints.std(0)) * np.sqrt(2)),
             "joint_share_drive": metrics.spectral_share(joints, DT, w),
