@@ -334,6 +334,31 @@ def test_the_halfcheetah_slips_are_those_of_the_stored_episodes_and_the_early_ra
         [(10, 12), (10, 12), (10, 12), (1, 12), (0, 12), (0, 12), (0, 12)]
 
 
+def test_the_off_cycle_halfcheetah_strides_lock_to_the_clock():
+    """research/halfcheetah/seeds/locks.json re-derived from every stored eval CSV; the strides that leave the cycle
+    sit at small fractions of it well above chance, and at three quarters of the cycle at every omega from 15 to
+    25, so at a different absolute frequency at each, not at one preferred stride."""
+    import importlib.util
+    import statistics
+
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    spec = importlib.util.spec_from_file_location("locks", os.path.join(RESEARCH, "halfcheetah", "locks.py"))
+    locks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(locks)
+    stored = json.load(open(os.path.join(d, "locks.json")))
+    rows = locks.episodes([d])
+    got = json.loads(json.dumps(locks.summarize(rows)))
+    assert got == {k: stored[k] for k in got}
+    assert stored["slower_locked"] / stored["slower"] >= 2 * stored["chance"]
+    medians = []
+    for w in (15.0, 17.5, 20.0, 22.5, 25.0):
+        at = [r for r in rows if r["omega"] == w and abs(r["observed"] / r["cycle"] - 0.75) <= locks.TOL]
+        assert len({r["run"] for r in at}) >= 5, w
+        medians.append(statistics.median(r["observed"] for r in at))
+        assert abs(medians[-1] / statistics.median(r["cycle"] for r in at) - 0.75) <= 0.01, w
+    assert medians == sorted(medians) and medians[-1] - medians[0] > 5.0
+
+
 def _one_failed_hc_run(arm: str, run: str) -> tuple[list[dict], tuple[float, float]]:
     """research/halfcheetah/seeds: a run of ``arm`` that fails (none of its 6 candidates passes, none chosen); its
     candidates' check rows and their slope range (rounded to 0.01)."""
@@ -373,7 +398,8 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     """research/halfcheetah/seeds/README.md: beta 3 on seed 1 fails (0 of 6), yet 5 of its 6 candidates step at the
     cycle monotonically (slopes 0.99-1.00, the sixth 0.92) and 83 of its 84 episodes are on the cycle; each
     candidate's worst case at omega 10-25 is 102-461, below the walk bar; training progress per episode 163 / 400 /
-    471 and 590 at 1.8-2.0M (every other run 699-1,987 there), tracking error 0.20 at 0.5-0.7M and 0.07 at the end."""
+    471 and 590 at 1.8-2.0M (every run before it 699-1,987 there), tracking error 0.20 at 0.5-0.7M and 0.07 at the
+    end."""
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     rows, slopes = _one_failed_hc_run("beta3", "hc-cvae-beta3-s1")
     assert slopes == (0.92, 1.00) and sum(r["tracking"]["monotonic"] for r in rows) == 5
@@ -386,8 +412,12 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     w = order["hc-cvae-beta3-s1"]["windows"]
     assert [round(x["progress"]) for x in w[:3]] + [round(w[-1]["progress"])] == [163, 400, 471, 590]
     assert (round(w[1]["tracking_error"], 2), round(w[-1]["tracking_error"], 2)) == (0.20, 0.07)
-    others = [r["windows"][-1]["progress"] for n, r in order.items() if n != "hc-cvae-beta3-s1"]
+    later = ("hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3")  # trained after it
+    others = [r["windows"][-1]["progress"] for n, r in order.items() if n != "hc-cvae-beta3-s1" and n not in later]
     assert (round(min(others)), round(max(others))) == (699, 1987)
+    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [498, 674]
+    for k in (1, 2):  # slowest of every run at 0.5-0.7M and 0.8-1.0M
+        assert min(order, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
 
 
 def test_the_two_value_halfcheetah_runs_fail_with_one_gait_and_between_the_trained_omegas():
@@ -538,27 +568,30 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # with hc-cvae-first-s3, hc-cvae-beta3-s1, hc-cvae-2v-s1 (predicted to fail) and hc-cvae-2v-s3 (predicted to
     # pass), each predicted before it was judged: the last one is the rule's one miss
     # and the middle-first curriculum's seeds 1 (predicted to pass) and 2 (predicted to fail), as predicted, and the
-    # phase-lock term's seed 1 (predicted to pass), as predicted
-    assert got["0.860M"] == {"on_pass": 6, "on_fail": 1, "off_pass": 0, "off_fail": 13}
-    assert got["0.491M"] == {"on_pass": 3, "on_fail": 3, "off_pass": 3, "off_fail": 11}
+    # phase-lock term's seed 1 (predicted to pass), as predicted, and its seeds 2 and 3 at 5 from the first update
+    # (predicted to fail), as predicted
+    assert got["0.860M"] == {"on_pass": 6, "on_fail": 1, "off_pass": 0, "off_fail": 15}
+    assert got["0.491M"] == {"on_pass": 3, "on_fail": 3, "off_pass": 3, "off_fail": 13}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
     assert late["hc-cvae-mid-s1"] == (True, True) and late["hc-cvae-mid-s2"] == (False, False)
     assert late["hc-cvae-lock-s1"] == (True, True)
+    assert late["hc-cvae-lock5-early-s2"] == late["hc-cvae-lock5-early-s3"] == (False, False)
     # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3, the middle-first
-    # curriculum's seeds 3-5, the phase-lock term's seeds 2-3 (at coefficients 1 and 5) and its seeds 1-3 at 5 from
-    # the first update, with the policy told the omega too, all off the cycle
+    # curriculum's seeds 3-5, the phase-lock term's seeds 2-3 (at coefficients 1 and 5), its seed 1 at 5 from the
+    # first update and its seeds 1-3 there with the policy told the omega, all off the cycle
     assert {r: v for r, v in late.items() if v[1] is None} == {
         r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3", "hc-cvae-mid-s3",
                                    "hc-cvae-mid-s4", "hc-cvae-mid-s5", "hc-cvae-lock-s2", "hc-cvae-lock-s3",
                                    "hc-cvae-lock5-s2", "hc-cvae-lock5-s3", "hc-cvae-lock5-early-s1",
-                                   "hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3", "hc-cvae-lock5-omega-s1",
+                                   "hc-cvae-lock5-omega-s1",
                                    "hc-cvae-lock5-omega-s2", "hc-cvae-lock5-omega-s3")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
+    assert round(ec.fisher_exact(6, 1, 0, 15), 4) == 0.0001 and round(ec.fisher_exact(3, 3, 3, 13), 2) == 0.28
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
