@@ -5,11 +5,15 @@ checkpoints), each off-cycle episode (observed gait frequency more than 10 % fro
 by its ratio r = observed / cycle: *locked p:q* where r is within TOL of a fraction p/q with q <= 4 (1/4, 1/3,
 1/2, 2/3, 3/4: a stride that repeats with the clock every q turns), and, separately, *at another trained omega's
 cycle* where the observed frequency is within TOL (relative) of the cycle of one of omega 10, 15, 20, 25 other
-than its own.  Where the two overlap (at omega 20, half and three quarters of the cycle are within 2-4 % of omega
-10's and 15's) the episode is counted in both; the omegas where they part tell them apart.  If the ratios were
-spread evenly, the share within TOL of one of the five fractions would be the fractions' share of the range
-(printed as *chance*, over the slower strides' 0.2-0.9 of the cycle, where the fractions lie).  Episodes with no
-stride (observed 0) are left out.  Writes OUT.md, OUT.json and OUT.png.
+than its own.  Where the two overlap (at omega 20, half and three quarters of the cycle are 3.4 % and 1.6 % from
+omega 10's and 15's; at omega 15, two thirds is 1.8 % from omega 10's) an episode can be counted in both; the
+omegas where they part tell them apart.  If the ratios were spread evenly, the share within TOL of one of the five
+fractions would be the fractions' share of the range (printed as *chance*, over the slower strides' 0.2-0.9 of
+the cycle, where the fractions lie).  Episodes with no stride (observed 0) are left out.  The strides at 9.0-10.2
+rad/s, the one gait near omega 10's cycle that the one-gait runs keep at every omega, are counted apart as well:
+at some omegas that speed is itself near a fraction (half of omega 20's cycle, two thirds of omega 15's).  The
+measure is a frequency ratio (the evaluator's stride frequency, from each foot's contact autocorrelation); no
+phase relation to the clock is measured.  Writes OUT.md, OUT.json and OUT.png.
 
   python research/halfcheetah/locks.py --evals research/halfcheetah/seeds --out research/halfcheetah/seeds/locks
 """
@@ -30,6 +34,7 @@ TOL = 0.02  # |r - p/q| at most this: locked p:q; and |observed / other cycle - 
 FRACTIONS = tuple(sorted({Fraction(p, q) for q in range(2, 5) for p in range(1, q)}))  # 1/4 1/3 1/2 2/3 3/4
 TRAINED = (10.0, 15.0, 20.0, 25.0)
 SLOWER = (0.2, 0.9)  # the ratios of the slower strides, where the fractions lie: the range the chance level is for
+PREFERRED = (9.0, 10.2)  # rad/s: the one gait near omega 10's cycle (9.6) that the one-gait runs keep at every omega
 NAME = re.compile(r"eval_(?P<run>.+?)-(?P<steps>\d+\.\d+)M(?:-(?:r2|ho))?\.csv$")
 
 
@@ -89,9 +94,15 @@ def summarize(rows: list[dict]) -> dict:
             "neither": sum(r["locked"] is None and r["other_cycle"] is None for r in at)}
     ratios = np.array([r["ratio"] for r in off])
     slower = [r for r in off if SLOWER[0] <= r["ratio"] <= SLOWER[1]]
+    preferred = [r for r in off if PREFERRED[0] <= r["observed"] <= PREFERRED[1]]
+    others = [r for r in slower if not PREFERRED[0] <= r["observed"] <= PREFERRED[1]]
     return {"runs": len({r["run"] for r in rows}), "episodes": len(rows), "off": len(off),
             "locked_any": sum(r["locked"] is not None for r in off), "slower": len(slower),
             "slower_locked": sum(r["locked"] is not None for r in slower), "chance": chance(),
+            "preferred": len(preferred), "preferred_runs": len({r["run"] for r in preferred}),
+            "preferred_locked": sum(r["locked"] is not None for r in preferred),
+            "slower_not_preferred": len(others), "slower_not_preferred_locked": sum(r["locked"] is not None
+                                                                                     for r in others),
             "cycles": {f"{w:g}": c for w, c in cycles.items()}, "per_omega": per_omega,
             "ratios": sorted(float(x) for x in ratios)}
 
@@ -145,6 +156,11 @@ def main(argv=None) -> None:
           f"locked at one of {', '.join(fr)}. Of the {s['slower']} that step at {SLOWER[0]}-{SLOWER[1]} of the "
           f"cycle, {s['slower_locked']} ({s['slower_locked'] / s['slower']:.0%}); ratios spread evenly over "
           f"{SLOWER[0]}-{SLOWER[1]} would put {s['chance']:.0%} there.**", "",
+          f"{s['preferred']} off-cycle episodes ({s['preferred_runs']} runs) step at {PREFERRED[0]}-{PREFERRED[1]} "
+          f"rad/s, the one gait near omega 10's cycle, whatever omega ({s['preferred_locked']} of them within "
+          f"{TOL} of a fraction, as that speed happens to be at some omegas). Of the other "
+          f"{s['slower_not_preferred']} at {SLOWER[0]}-{SLOWER[1]} of the cycle, {s['slower_not_preferred_locked']} "
+          f"({s['slower_not_preferred_locked'] / s['slower_not_preferred']:.0%}) are locked.", "",
           "| omega | episodes | off the cycle | locked " + " / ".join(fr) + " (runs) | locked, not at another cycle | "
           "at another cycle, not locked | neither |", "|---|---|---|---|---|---|---|"]
     for w, p in s["per_omega"].items():

@@ -350,6 +350,8 @@ def test_the_off_cycle_halfcheetah_strides_lock_to_the_clock():
     got = json.loads(json.dumps(locks.summarize(rows)))
     assert got == {k: stored[k] for k in got}
     assert stored["slower_locked"] / stored["slower"] >= 2 * stored["chance"]
+    # and so without the one gait near omega 10's cycle, which is near a fraction at some omegas
+    assert stored["slower_not_preferred_locked"] / stored["slower_not_preferred"] >= 2 * stored["chance"]
     medians = []
     for w in (15.0, 17.5, 20.0, 22.5, 25.0):
         at = [r for r in rows if r["omega"] == w and abs(r["observed"] / r["cycle"] - 0.75) <= locks.TOL]
