@@ -87,6 +87,15 @@ def test_info_contacts_are_this_steps_and_torques_are_applied():
         np.testing.assert_allclose(info["torque"], spec.max_torque)  # torque control: applied = commanded
 
 
+def test_a_robot_spec_off_the_stock_layout_is_refused():
+    import dataclasses
+
+    spec = robot_spec("HalfCheetahBulletEnv-v0")
+    assert (spec.joint_slice, spec.contact_slice) == (slice(8, 20), slice(20, 26))
+    with pytest.raises(ValueError, match="obs_dim 27"):
+        dataclasses.replace(spec, obs_dim=27)
+
+
 @pytest.mark.sim
 @pytest.mark.parametrize("env_id", SUPPORTED_ENVS)
 def test_observation_layout_is_the_simulators(env_id):
