@@ -590,7 +590,9 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
                                    "hc-cvae-lock5-s2", "hc-cvae-lock5-s3", "hc-cvae-lock5-early-s1",
                                    "hc-cvae-lock5-omega-s1", "hc-cvae-lock5-omega-s2", "hc-cvae-lock5-omega-s3",
                                    "hc-cvae-lock20-early-s1", "hc-cvae-lock20-early-s2",
-                                   "hc-cvae-lock20-early-s3")}
+                                   "hc-cvae-lock20-early-s3", "hc-cvae-lock5-top-s1")} | {
+        # with omega 25 alone first: on the cycle at 0.86M, predicted to pass, not judged yet
+        r: (True, None) for r in ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
