@@ -10,6 +10,7 @@ import pytest
 import torch
 from clirun import run_script, train_split_and_resumed
 
+from cpgbench.envs import robot_spec
 from cpgbench.errors import CpgbenchError
 from cpgbench.robots import CONTROL_DT
 from learned.config import TrainConfig
@@ -95,7 +96,7 @@ def test_reward_follows_the_ramp_and_resets_at_episode_ends():
     obs = np.zeros((2, 26))
     for k in range(100):
         t = k * CONTROL_DT
-        obs[:, 8:20:2] = np.cos(22.9 * t)
+        obs[:, robot_spec(HC).joint_position_slice] = np.cos(22.9 * t)
         clock = torch.tensor([[math.cos(22.9 * t), math.sin(22.9 * t)]] * 2).repeat(1, 13)
         done = np.array([k == 99, False])
         r = ext.reward(None, Step(omega=torch.ones(2, 1), clock_next=clock, next_obs=obs, weight=0.25, done=done))

@@ -95,12 +95,11 @@ class PhaseLock(Extension):
     def __init__(self, cfg: PhaseLockConfig, env_id: str):
         self.cfg = cfg
         self.robot = robot_spec(env_id)
-        self.n_joints = self.robot.action_dim
         self.avg: PhaseLockAverages | None = None
         self._share_sum = 0.0
 
     def reset(self, num_envs: int) -> None:
-        self.avg = PhaseLockAverages(num_envs, self.n_joints, self.cfg.tau)
+        self.avg = PhaseLockAverages(num_envs, self.robot.action_dim, self.cfg.tau)
 
     def reward(self, agent, step: Step) -> np.ndarray:
         if self.avg is None:
