@@ -364,9 +364,14 @@ class Trainer:
         return mu
 
     # ------------------------------------------------------------------ loop
-    def train(self) -> dict:
+    def train(self, stop_at: int = 0) -> dict:
+        """Run to the end of the budget, or with ``stop_at`` > 0 to the first checkpoint at or past ``stop_at``
+        steps (a later ``--resume`` continues from it as if never stopped)."""
         cfg = self.cfg
         n_updates = cfg.timesteps // (cfg.num_envs * cfg.n_steps)
+        if stop_at and self.timesteps >= stop_at:  # resumed at or past the stop already
+            self.envs.close()
+            return self._rows[-1] if self._rows else {}
         self._start_segment()
         bar = tqdm(total=n_updates, initial=self.update_i, desc=f"{cfg.variant} {cfg.env_id}", unit="upd",
                    disable=not self.show)
@@ -381,6 +386,8 @@ class Trainer:
                     self.save()
                     if self.keep_every and (self.update_i % self.keep_every == 0 or self.update_i == n_updates):
                         self.keep()
+                    if stop_at and self.timesteps >= stop_at:
+                        break
                     if self.update_i < n_updates:
                         self._start_segment()
         finally:
@@ -491,15 +498,16 @@ def plot_progress(rows: list[dict], cfg: TrainConfig, path: str) -> None:
 WORKER_RESTARTS = 3  # an env worker that dies: the run continues from its last checkpoint, up to this often
 
 
-def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True, keep_every: int = 0) -> dict:
+def train(cfg: TrainConfig, out: str, resume: bool = False, progress: bool = True, keep_every: int = 0,
+          stop_at: int = 0) -> dict:
     """Train (or, with ``resume``, continue) into ``out``, held by this process for the run (a second run on the
-    same folder is a one-line error)."""
+    same folder is a one-line error); ``stop_at`` > 0: stop at the first checkpoint at or past that many steps."""
     check_fresh_out(out, resume)
     check_writable_folder(out)
     with run_lock(out):
         for restart in range(WORKER_RESTARTS + 1):
             try:
-                return Trainer(cfg, out, resume=resume, progress=progress, keep_every=keep_every).train()
+                return Trainer(cfg, out, resume=resume, progress=progress, keep_every=keep_every).train(stop_at)
             except EnvWorkerDied as exc:
                 if restart == WORKER_RESTARTS:
                     raise CpgbenchError(f"{exc}; gave up after {WORKER_RESTARTS} restarts (continue with "

@@ -75,6 +75,9 @@ def make_parser() -> argparse.ArgumentParser:
     ap.add_argument("--phase-lock", type=float, default=None, metavar="COEF",
                     help="clock recipe: also pay COEF x the ramp x the share of the joints' motion that turns at the "
                          "clock's frequency (learned/extensions/phase_lock.py; 0 = off, the default)")
+    ap.add_argument("--phase-lock-signal", choices=["joints", "feet"], default="joints",
+                    help="with --phase-lock: the motion it pays for, the joints' positions or the feet's contacts "
+                         "(the stride the checks measure)")
     _add_ppo_flags(ap, d)
     _add_run_flags(ap, d)
     return ap
@@ -115,6 +118,12 @@ def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
     ap.add_argument("--ray-address", default=None, help="with --executor ray: the cluster to join (default: local)")
     ap.add_argument("--parallel-seeds", type=int, default=2, help="with --train-seeds: runs trained at once")
     ap.add_argument("--out", default=None, help="the run's folder (default: runs/<env>-<variant>-s<seed>)")
+    ap.add_argument("--screen", action="store_true",
+                    help="the early screen (learned/screen.py): stop each seed at the checkpoint at 43 %% of the "
+                         "run, go on only if its gait steps at the cycle at the top of p(omega), else start over "
+                         "with seed + 1000; attempts in OUT/seed<k>, the record in OUT/screen.json")
+    ap.add_argument("--restarts", type=int, default=1, metavar="N",
+                    help="with --screen: seeds started over at most (the last one goes on whatever its screen)")
     ap.add_argument("--resume", action="store_true",
                     help="continue OUT/checkpoint.pt; a new --timesteps extends the budget (recorded in "
                          "config_changes; refused where the intrinsic ramp's weight would jump or the --first-omegas "
@@ -138,10 +147,13 @@ def config_from_args(a: argparse.Namespace):
         raise CpgbenchError("--first-omegas and --first-omegas-until go together")
     if a.first_omegas is not None:
         over.update(first_omegas=tuple(a.first_omegas), first_omegas_until=a.first_omegas_until)
+    if a.phase_lock_signal != "joints" and not a.phase_lock:
+        raise CpgbenchError("--phase-lock-signal goes with --phase-lock COEF")
+    settings = {"phase_lock": {"signal": a.phase_lock_signal}}  # an extension's settings besides its coefficient
     for name, kind in EXTENSION_CONFIGS.items():  # --clock-decode, --mirror, --phase-lock COEF: 0 = off
         coef = getattr(a, name)
         if coef is not None:
-            over[name] = kind(coef=coef) if coef != 0 else None
+            over[name] = kind(coef=coef, **settings.get(name, {})) if coef != 0 else None
     return table_defaults(a.env, a.variant, a.recipe, **over)
 
 
@@ -181,10 +193,29 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{k:>24}: {m:.3f} ± {h:.3f} (95 % CI over {len(a.train_seeds)} seeds)")
         print(f"wrote {os.path.join(out, 'seeds_summary.json')}")
         return
+    if a.screen:
+        return _train_screened(a, cfg, out)
     print(header(cfg, a.recipe, out, a.resume), flush=True)
     last = train(cfg, out, resume=a.resume, keep_every=a.keep_every)
     print(f"done: {last.get('timesteps')} steps, mean return {last.get('ep_return', float('nan')):.1f}; "
           f"wrote {os.path.join(out, 'checkpoint.pt')}")
+
+
+def _train_screened(a: argparse.Namespace, cfg, out: str) -> None:
+    from cpgbench.errors import CpgbenchError
+    from learned.screen import screen_omegas, screen_steps, train_screened
+
+    if a.train_seeds:
+        raise CpgbenchError("--screen trains one seed at a time: leave out --train-seeds")
+    if cfg.variant == "mlp":
+        raise CpgbenchError("--screen judges the gait against the oscillator's cycle: the mlp variant has none")
+    print(header(cfg, a.recipe, out, a.resume), flush=True)
+    print(f"early screen at {screen_steps(cfg):,} steps, at omega "
+          f"{' and '.join(f'{w:g}' for w in screen_omegas(cfg))}, up to {a.restarts} restart(s)", flush=True)
+    rec = train_screened(cfg, out, restarts=a.restarts, resume=a.resume, keep_every=a.keep_every)
+    run_dir = os.path.join(out, rec["chosen"])
+    print(f"done: {rec['total_steps']:,} steps in all; {len(rec['attempts'])} attempt(s), trained to the end: "
+          f"{run_dir}\nnext: python scripts/select_checkpoint.py --run {run_dir}")
 
 
 def cli(argv: list[str] | None = None) -> None:

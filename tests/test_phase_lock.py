@@ -105,6 +105,38 @@ def test_reward_follows_the_ramp_and_resets_at_episode_ends():
     assert ext.rollout_log(100)["phase_share"] > 0.0 and ext.rollout_log(100)["phase_share"] == 0.0
 
 
+def test_the_feet_signal_pays_a_stride_at_the_clock_and_not_joints_at_it_over_another_stride():
+    """``signal="feet"`` reads the limbs' contact flags (ffoot, bfoot on HalfCheetah), not the joints: joints at the
+    clock's frequency over feet that touch down at three quarters of it pay the joints' term and little of the
+    feet's; feet at the clock's frequency pay the feet's term whatever the joints do."""
+    spec = robot_spec(HC)
+    feet = np.arange(spec.obs_dim)[spec.contact_slice][list(spec.limb_index)]
+    assert [spec.foot_names[i] for i in spec.limb_index] == ["ffoot", "bfoot"]
+
+    def shares(stride: float) -> dict:
+        out = {}
+        for signal in ("joints", "feet"):
+            ext = PhaseLock(PhaseLockConfig(signal=signal), HC)
+            ext.reset(1)
+            obs = np.zeros((1, spec.obs_dim))
+            for k in range(400):
+                t = k * CONTROL_DT
+                obs[:, spec.joint_position_slice] = np.cos(22.9 * t)
+                obs[:, feet] = [np.cos(stride * t) > 0, np.cos(stride * t + math.pi) > 0]  # a bound: legs alternate
+                obs[:, spec.contact_slice.start + 1] = 1.0  # a shin that stays on the ground: not read
+                clock = torch.tensor([[math.cos(22.9 * t), math.sin(22.9 * t)]]).repeat(1, 13)
+                r = ext.reward(None, Step(omega=torch.ones(1, 1), clock_next=clock, next_obs=obs, weight=1.0,
+                                          done=np.zeros(1, dtype=bool)))
+            out[signal] = float(r[0])
+        return out
+
+    on, off = shares(22.9), shares(0.75 * 22.9)
+    assert on["joints"] == pytest.approx(off["joints"]) and on["joints"] > 0.85
+    # a 0/1 square wave of duty 1/2: fundamental 2 / pi, so 2 |Z|^2 = 2 / pi^2 of variance 1/4 per foot
+    assert on["feet"] == pytest.approx((2 / math.pi**2) / (0.25 + 0.05), abs=0.03)
+    assert off["feet"] < 0.1
+
+
 def test_config_checks_and_round_trip():
     cfg = TrainConfig(**LOCK, phase_lock=PhaseLockConfig(coef=0.5, tau=0.5))
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg
@@ -114,6 +146,12 @@ def test_config_checks_and_round_trip():
             PhaseLockConfig(coef=bad)
     with pytest.raises(CpgbenchError, match="time constant"):
         PhaseLockConfig(tau=0.001)
+    with pytest.raises(CpgbenchError, match="signal must be one of joints, feet"):
+        PhaseLockConfig(signal="torso")
+    feet = TrainConfig(**LOCK, phase_lock=PhaseLockConfig(signal="feet"))
+    assert TrainConfig.from_dict(feet.to_dict()) == feet
+    old = {**cfg.to_dict(), "phase_lock": {"coef": 0.5, "tau": 0.5}}  # stored before the signal existed
+    assert TrainConfig.from_dict(old).phase_lock.signal == "joints"
     with pytest.raises(CpgbenchError, match="needs the clock recipe"):
         TrainConfig(env_id=HC, phase_lock=PhaseLockConfig())
     with pytest.raises(CpgbenchError, match="needs beta > 0"):
@@ -140,6 +178,10 @@ def test_the_flag_sets_the_term_and_bad_use_is_a_one_line_error(tmp_path):
     assert tl.config_from_args(ap.parse_args([*hc, "--phase-lock", "0.5"])).phase_lock == PhaseLockConfig(coef=0.5)
     assert tl.config_from_args(ap.parse_args([*hc, "--phase-lock", "0"])).phase_lock is None
     assert tl.config_from_args(ap.parse_args(hc)).phase_lock is None
+    assert tl.config_from_args(ap.parse_args([*hc, "--phase-lock", "5", "--phase-lock-signal", "feet"])).phase_lock \
+        == PhaseLockConfig(coef=5.0, signal="feet")
+    p = run_script("train_learned", *hc, "--phase-lock-signal", "feet", "--out", tmp_path / "y")
+    assert p.returncode == 2 and "goes with --phase-lock COEF" in p.stderr
     p = run_script("train_learned", *hc, "--variant", "mlp", "--phase-lock", 1, "--out", tmp_path / "x")
     errors = [ln for ln in p.stderr.splitlines() if ln.startswith("error:")]
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
@@ -152,5 +194,5 @@ def test_a_short_run_pays_and_logs_the_share_and_resumes_exactly(tmp_path):
     args = ["--env", HC, "--warmup", 0, 0, "--phase-lock", 1, "--num-envs", 2, "--n-steps", 128,
             "--minibatches", 4, "--epochs", 2, "--checkpoint-every", 2, "--workers", 0]
     a, ra = train_split_and_resumed(tmp_path, args, 1024)
-    assert a["config"]["phase_lock"] == {"coef": 1.0, "tau": 1.0}
+    assert a["config"]["phase_lock"] == {"coef": 1.0, "tau": 1.0, "signal": "joints"}
     assert len(ra) == 4 and all(0.0 < float(r["phase_share"]) <= 1.0 for r in ra)

@@ -33,12 +33,14 @@ from cpgbench.robots import CONTROL_DT
 from learned.extensions.base import Extension, Step
 
 MOTION_FLOOR = 0.05  # per joint, in normalized-position variance: motion below it is not paid for
+SIGNALS = ("joints", "feet")  # what is demodulated: the joints' positions, or the feet's contacts (see PhaseLock)
 
 
 @dataclass(frozen=True)
 class PhaseLockConfig:
     coef: float = 1.0  # the term's coefficient (times the intrinsic term's ramp weight)
     tau: float = 1.0  # the moving averages' time constant (s)
+    signal: str = "joints"  # one of SIGNALS
 
     def __post_init__(self):
         if not (math.isfinite(self.coef) and self.coef > 0.0):
@@ -46,6 +48,8 @@ class PhaseLockConfig:
         if not (math.isfinite(self.tau) and self.tau >= CONTROL_DT):
             raise CpgbenchError(f"phase lock time constant must be >= one control step ({CONTROL_DT} s), "
                                 f"got {self.tau}")
+        if self.signal not in SIGNALS:
+            raise CpgbenchError(f"phase lock signal must be one of {', '.join(SIGNALS)}, got {self.signal!r}")
 
     def check(self, cfg) -> None:
         """The term's needs in a training config (a :class:`learned.config.TrainConfig`)."""
@@ -90,22 +94,30 @@ class PhaseLockAverages:
 
 
 class PhaseLock(Extension):
+    """The term on ``signal``: ``joints``, the joints' normalized positions; ``feet``, the normalized contact flags
+    of the limbs the gait metric counts (``RobotSpec.limb_names``: a stride at the clock's frequency is a
+    touchdown of each once per cycle, the stride frequency the checks measure)."""
+
     columns = ("phase_share",)
 
     def __init__(self, cfg: PhaseLockConfig, env_id: str):
         self.cfg = cfg
-        self.robot = robot_spec(env_id)
+        robot = robot_spec(env_id)
+        if cfg.signal == "joints":
+            self.columns_read = np.arange(robot.obs_dim)[robot.joint_position_slice]
+        else:
+            self.columns_read = np.arange(robot.obs_dim)[robot.contact_slice][list(robot.limb_index)]
         self.avg: PhaseLockAverages | None = None
         self._share_sum = 0.0
 
     def reset(self, num_envs: int) -> None:
-        self.avg = PhaseLockAverages(num_envs, self.robot.action_dim, self.cfg.tau)
+        self.avg = PhaseLockAverages(num_envs, len(self.columns_read), self.cfg.tau)
 
     def reward(self, agent, step: Step) -> np.ndarray:
         if self.avg is None:
             raise CpgbenchError("the phase-lock term needs Extension.reset before the first step")
         c = step.clock_next.numpy()
-        q = np.asarray(step.next_obs)[..., self.robot.joint_position_slice]
+        q = np.asarray(step.next_obs)[..., self.columns_read]
         share = self.avg.update(q, np.arctan2(c[:, 1], c[:, 0]))
         self.avg.reset(step.done)
         self._share_sum += float(share.mean())

@@ -1,0 +1,132 @@
+"""The early screen: train a seed to a checkpoint part way through its budget, check there whether its gait steps
+at the oscillator's cycle at the top of p(omega), and go on with it only if it does; else start over with the next
+seed (docs/recipes.md, "The early screen").
+
+Measured on HalfCheetah (research/halfcheetah/seeds, "When the outcome is decided"): the deterministic gait at
+the 0.86M checkpoint of a 2e6-step run, on the cycle at omega 20 and 25 or not, matched the held-out verdict at
+the end in all but one of the runs judged so far, where a run's own outcome varies from seed to seed.  A screened
+attempt costs the steps to its screen; ``restarts`` bounds how many are spent.
+
+Layout: ``OUT/screen.json`` records every attempt; attempt k trains seed ``seed + SEED_STEP * k`` into
+``OUT/seed<seed>`` (so no attempt replaces another), its screen's episodes in ``OUT/seed<seed>/screen.csv``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import replace
+
+from cpgbench.errors import CpgbenchError
+from cpgbench.evaluator import evaluate, write_csv
+from cpgbench.io import atomic_write_json, read_json
+from learned.config import TrainConfig
+
+SCREEN_FRACTION = 0.43  # the screen's checkpoint: the first at or past this fraction of the budget (0.86M of 2e6)
+ON_CYCLE = 0.10  # |observed / cycle - 1| at most this: an episode steps at the cycle
+SEED_STEP = 1000  # attempt k trains seed + SEED_STEP * k
+SCREEN_SEEDS = (0,)  # reset seeds of the screen's episodes
+RECORD = "screen.json"
+
+
+def screen_steps(cfg: TrainConfig) -> int:
+    """The step count of the screen's checkpoint: the first checkpoint at or past :data:`SCREEN_FRACTION` of
+    the budget."""
+    every = cfg.checkpoint_every * cfg.num_envs * cfg.n_steps
+    return math.ceil(SCREEN_FRACTION * cfg.timesteps / every) * every
+
+
+def screen_omegas(cfg: TrainConfig) -> tuple[float, float]:
+    """The omegas screened: two thirds of the way up p(omega)'s bounds and its top (20 and 25 for 10-25)."""
+    lo, hi = cfg.omega_bounds
+    return lo + (hi - lo) * 2.0 / 3.0, hi
+
+
+def on_cycle(records: list[dict], tol: float = ON_CYCLE) -> bool:
+    """Every episode steps within ``tol`` of the oscillator's cycle frequency (evaluator records)."""
+    if not records:
+        raise CpgbenchError("the screen has no episodes to judge")
+    return all(abs(r["observed_omega"] / r["cycle_omega"] - 1.0) <= tol for r in records)
+
+
+def attempt_seed(seed: int, attempt: int) -> int:
+    return seed + SEED_STEP * attempt
+
+
+def screen_checkpoint(path: str, omegas, steps: int = 1000, executor=None) -> tuple[bool, list[dict]]:
+    """Whether the checkpoint's deterministic gait steps at the cycle at ``omegas`` (reset seeds
+    :data:`SCREEN_SEEDS`), with the episodes' records."""
+    from learned.policy import LearnedController
+
+    recs = evaluate(LearnedController(path), list(omegas), SCREEN_SEEDS, steps, executor=executor)
+    return on_cycle(recs), recs
+
+
+def _summary(recs: list[dict]) -> dict:
+    return {f"{r['omega']:g}": {"observed_omega": round(float(r["observed_omega"]), 3),
+                                "cycle_omega": round(float(r["cycle_omega"]), 3),
+                                "progress_return": round(float(r["progress_return"]), 1)} for r in recs}
+
+
+def _load_record(out: str, cfg: TrainConfig, restarts: int, resume: bool) -> dict:
+    path = os.path.join(out, RECORD)
+    fresh = {"seed": cfg.seed, "restarts": restarts, "screen_steps": screen_steps(cfg),
+             "omegas": list(screen_omegas(cfg)), "on_cycle_within": ON_CYCLE, "attempts": [], "chosen": None}
+    if not resume:
+        return fresh
+    if not os.path.exists(path):
+        raise CpgbenchError(f"--resume: {out} holds no screened run (no {path})")
+    rec = read_json(path, "{path}: not found", "{path}: not a screen record ({exc})")
+    if rec.get("seed") != cfg.seed or rec.get("screen_steps") != fresh["screen_steps"]:
+        raise CpgbenchError(f"{path} records seed {rec.get('seed')} screened at {rec.get('screen_steps')} steps; "
+                            f"this command asks for seed {cfg.seed} at {fresh['screen_steps']}")
+    if len(rec.get("attempts", [])) > restarts + 1:
+        raise CpgbenchError(f"{path} records {len(rec['attempts'])} attempts; --restarts {restarts} allows "
+                            f"{restarts + 1}")
+    rec["restarts"] = restarts
+    return rec
+
+
+def train_screened(cfg: TrainConfig, out: str, restarts: int = 1, resume: bool = False, keep_every: int = 0,
+                   progress: bool = True, executor=None, say=print) -> dict:
+    """Train ``cfg`` under the early screen into ``out`` (module docstring); returns the screen record, whose
+    ``chosen`` names the attempt trained to the end (the last attempt goes on whatever its screen says)."""
+    from learned.trainer import check_fresh_out, train
+
+    if restarts < 0:
+        raise CpgbenchError(f"--restarts must be >= 0, got {restarts}")
+    stop, omegas = screen_steps(cfg), screen_omegas(cfg)
+    if stop >= cfg.timesteps:
+        raise CpgbenchError(f"the screen's checkpoint ({stop} steps) is not before the end of the budget "
+                            f"({cfg.timesteps}): a screen needs a longer run or more frequent checkpoints")
+    check_fresh_out(out, resume)
+    rec = _load_record(out, cfg, restarts, resume)
+    os.makedirs(out, exist_ok=True)
+    for k in range(restarts + 1):
+        seed = attempt_seed(cfg.seed, k)
+        run_dir = os.path.join(out, f"seed{seed}")
+        if k == len(rec["attempts"]):
+            rec["attempts"].append({"seed": seed, "run": f"seed{seed}", "on_cycle": None})
+        att = rec["attempts"][k]
+        last = k == restarts
+        if att["on_cycle"] is None:
+            atomic_write_json(os.path.join(out, RECORD), rec)
+            had = os.path.exists(os.path.join(run_dir, "checkpoint.pt"))
+            train(replace(cfg, seed=seed), run_dir, resume=had, progress=progress, keep_every=keep_every,
+                  stop_at=stop)
+            ok, recs = screen_checkpoint(os.path.join(run_dir, "checkpoint.pt"), omegas, executor=executor)
+            write_csv(recs, os.path.join(run_dir, "screen.csv"))
+            att.update(on_cycle=ok, at_steps=stop, episodes=_summary(recs))
+            atomic_write_json(os.path.join(out, RECORD), rec)
+            seen = ", ".join(f"{r['observed_omega']:.1f} at omega {r['omega']:g} (cycle {r['cycle_omega']:.1f})"
+                             for r in recs)
+            say(f"screen of seed {seed} at {stop:,} steps: {'on' if ok else 'off'} the cycle ({seen} rad/s)"
+                + ("" if ok or last else f"; starting over with seed {attempt_seed(cfg.seed, k + 1)}"))
+        if att["on_cycle"] or last:
+            rec["chosen"] = att["run"]
+            atomic_write_json(os.path.join(out, RECORD), rec)
+            train(replace(cfg, seed=seed), run_dir, resume=True, progress=progress, keep_every=keep_every)
+            rec["total_steps"] = stop * k + cfg.timesteps
+            atomic_write_json(os.path.join(out, RECORD), rec)
+            return rec
+    raise AssertionError("unreachable: the last attempt always goes on")

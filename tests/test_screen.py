@@ -1,0 +1,114 @@
+"""The early screen (learned/screen.py): where it looks, how it judges, which seed it trains on, and that a
+screened attempt trained on is the run its seed trains unscreened."""
+
+import json
+import os
+
+import pytest
+import torch
+
+from cpgbench.errors import CpgbenchError
+from learned import screen
+from learned.config import TrainConfig, table_defaults
+from learned.trainer import train
+from tests.clirun import run_script
+from tests.test_faults import one_error_line
+
+TINY = dict(num_envs=2, n_steps=64, minibatches=4, epochs=2, workers=0, checkpoint_every=2)
+
+
+def test_the_default_procedure_is_screened_at_its_086m_checkpoint_at_omega_20_and_25():
+    cfg = table_defaults("HalfCheetahBulletEnv-v0", "cvae", "clock-gain4")
+    assert screen.screen_steps(cfg) == 860_160  # update 210 of 488, a kept checkpoint (every 30 updates)
+    assert screen.screen_steps(cfg) % (3 * cfg.checkpoint_every * cfg.num_envs * cfg.n_steps) == 0
+    assert screen.screen_omegas(cfg) == (20.0, 25.0)
+    assert screen.screen_omegas(table_defaults("AntBulletEnv-v0", "cvae", "clock-gain4", omegas=(10.0, 25.0))) \
+        == (20.0, 25.0)
+    assert screen.screen_omegas(TrainConfig(omega_range=(10.0, 16.0), omegas=())) == (14.0, 16.0)
+    tiny = TrainConfig(**TINY, timesteps=4 * 128)  # checkpoints every 256 steps: the first past 0.43 x 512
+    assert screen.screen_steps(tiny) == 256
+
+
+def test_an_episode_is_on_the_cycle_within_ten_percent_and_the_screen_needs_every_one():
+    rec = lambda obs, cyc=20.0: {"observed_omega": obs, "cycle_omega": cyc}  # noqa: E731
+    assert screen.on_cycle([rec(18.1), rec(21.9)])
+    assert not screen.on_cycle([rec(20.0), rec(17.9)])
+    assert not screen.on_cycle([rec(15.0, 20.0), rec(25.0, 25.0)])  # three quarters of the cycle
+    with pytest.raises(CpgbenchError, match="no episodes"):
+        screen.on_cycle([])
+
+
+def _fake(monkeypatch, verdicts):
+    """train() writes a placeholder checkpoint and logs its calls; the screen answers ``verdicts`` in turn."""
+    calls, answers = [], list(verdicts)
+
+    def fake_train(cfg, out, resume=False, progress=True, keep_every=0, stop_at=0):
+        calls.append((cfg.seed, os.path.basename(out), resume, stop_at))
+        os.makedirs(out, exist_ok=True)
+        open(os.path.join(out, "checkpoint.pt"), "w").close()
+        return {}
+
+    def fake_screen(path, omegas, steps=1000, executor=None):
+        return answers.pop(0), [{"omega": w, "seed": 0, "observed_omega": 1.0, "cycle_omega": 1.0,
+                                 "progress_return": 0.0} for w in omegas]
+
+    monkeypatch.setattr("learned.trainer.train", fake_train)
+    monkeypatch.setattr(screen, "screen_checkpoint", fake_screen)
+    monkeypatch.setattr(screen, "write_csv", lambda recs, path: None)
+    return calls
+
+
+def test_a_seed_off_the_cycle_is_started_over_with_the_next_and_the_on_one_trained_to_the_end(monkeypatch, tmp_path):
+    calls = _fake(monkeypatch, [False, True])
+    cfg = TrainConfig(**TINY, timesteps=4 * 128, seed=3)
+    rec = screen.train_screened(cfg, str(tmp_path / "run"), restarts=2, say=lambda s: None)
+    assert calls == [(3, "seed3", False, 256), (1003, "seed1003", False, 256), (1003, "seed1003", True, 0)]
+    assert [(a["seed"], a["on_cycle"]) for a in rec["attempts"]] == [(3, False), (1003, True)]
+    assert rec["chosen"] == "seed1003" and rec["total_steps"] == 256 + 512
+    assert json.load(open(tmp_path / "run" / "screen.json")) == json.loads(json.dumps(rec))
+
+
+def test_the_last_attempt_goes_on_whatever_its_screen_and_a_resume_does_not_screen_again(monkeypatch, tmp_path):
+    calls = _fake(monkeypatch, [False, False])
+    cfg = TrainConfig(**TINY, timesteps=4 * 128, seed=0)
+    out = str(tmp_path / "run")
+    rec = screen.train_screened(cfg, out, restarts=1, say=lambda s: None)
+    assert rec["chosen"] == "seed1000" and [a["on_cycle"] for a in rec["attempts"]] == [False, False]
+    assert calls[-1] == (1000, "seed1000", True, 0)
+    calls.clear()
+    rec = screen.train_screened(cfg, out, restarts=1, resume=True, say=lambda s: None)  # no verdict asked for
+    assert calls == [(1000, "seed1000", True, 0)] and rec["chosen"] == "seed1000"
+    with pytest.raises(CpgbenchError, match="holds a run already|is not empty"):
+        screen.train_screened(cfg, out, restarts=1, say=lambda s: None)
+    with pytest.raises(CpgbenchError, match="records seed 0"):
+        screen.train_screened(TrainConfig(**TINY, timesteps=4 * 128, seed=5), out, resume=True, say=lambda s: None)
+    with pytest.raises(CpgbenchError, match="allows 1"):
+        screen.train_screened(cfg, out, restarts=0, resume=True, say=lambda s: None)
+    with pytest.raises(CpgbenchError, match="no screened run"):
+        screen.train_screened(cfg, str(tmp_path / "none"), resume=True, say=lambda s: None)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--screen", "--train-seeds", "1", "2"], "leave out --train-seeds"),
+    (["--screen", "--variant", "mlp"], "the mlp variant has none"),
+    (["--screen", "--restarts", "-1", "--timesteps", "4096"], "--restarts must be >= 0"),
+    (["--screen", "--timesteps", "4096", "--checkpoint-every", "1"], "is not before the end of the budget"),
+])
+def test_screen_options_that_cannot_run_are_one_line_errors(tmp_path, args, message):
+    assert message in one_error_line(run_script("train_learned", *args, "--out", tmp_path / "x"))
+
+
+@pytest.mark.slow
+def test_a_screened_attempt_trained_on_is_the_run_its_seed_trains_unscreened(tmp_path):
+    cfg = TrainConfig(variant="cvae", recipe="clock", oscillator="angular", timesteps=4 * 128, seed=2, **TINY)
+    train(cfg, str(tmp_path / "plain"), progress=False)
+    rec = screen.train_screened(cfg, str(tmp_path / "screened"), restarts=0, progress=False, say=lambda s: None)
+    att = rec["attempts"][0]
+    assert rec["chosen"] == "seed2" and att["at_steps"] == 256 and isinstance(att["on_cycle"], bool)
+    assert sorted(att["episodes"]) == ["20", "25"]  # screened at two thirds up p(omega) = {10, 25} and its top
+    assert os.path.exists(tmp_path / "screened" / "seed2" / "screen.csv")
+    a = torch.load(tmp_path / "plain" / "checkpoint.pt", weights_only=True)
+    b = torch.load(tmp_path / "screened" / "seed2" / "checkpoint.pt", weights_only=True)
+    assert a["timesteps"] == b["timesteps"] == 512
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
