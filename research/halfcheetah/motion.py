@@ -51,13 +51,14 @@ def _explained(phase: np.ndarray, x: np.ndarray) -> tuple[float, float]:
     return r2, r2 * var
 
 
-def _phase_lock_share(nobs: np.ndarray, phase: np.ndarray, robot) -> float:
-    """What the phase-lock term (learned/extensions/phase_lock.py, tau 1 s) pays on average per step over this
-    episode (its averages started at the first kept step), before its coefficient and ramp."""
-    from learned.extensions.phase_lock import PhaseLockAverages
+def _phase_lock_share(nobs: np.ndarray, phase: np.ndarray, env_id: str, signal: str = "joints") -> float:
+    """What the phase-lock term (learned/extensions/phase_lock.py, tau 1 s) on ``signal`` (the joints or the feet)
+    pays on average per step over this episode (its averages started at the first kept step), before its
+    coefficient and ramp."""
+    from learned.extensions.phase_lock import PhaseLock, PhaseLockAverages, PhaseLockConfig
 
-    avg = PhaseLockAverages(1, robot.action_dim, tau=1.0)
-    q = nobs[:, robot.joint_position_slice]
+    q = nobs[:, PhaseLock(PhaseLockConfig(signal=signal), env_id).columns_read]
+    avg = PhaseLockAverages(1, q.shape[1], tau=1.0)
     return float(np.mean([avg.update(q[t][None], phase[t:t + 1])[0] for t in range(len(q))]))
 
 
@@ -112,7 +113,8 @@ def episode(ctrl, omega: float, steps: int, skip: int, seed: int, norm=None) -> 
            "joint_amplitude": float(np.mean(joints.std(0)) * np.sqrt(2)),
            "obs_var": float(nobs[len(nobs) // 2:].var(0).mean()),
            "tracking_error": float(np.mean(err_l)) if err_l else float("nan"),
-           "phase_lock_share": _phase_lock_share(nobs, phase, robot)}
+           "phase_lock_share": _phase_lock_share(nobs, phase, ctrl.env_id),
+           "feet_lock_share": _phase_lock_share(nobs, phase, ctrl.env_id, "feet")}
     for name, ph in (("clock", phase), ("clock_half", phase / 2), ("clock_third", phase / 3), ("own", own)):
         out[f"obs_r2_{name}"], out[f"gain_{name}"] = _explained(np.angle(np.exp(1j * ph)), nobs)
     groups = {"body": slice(0, BODY_TERMS), "joints": robot.joint_slice, "contacts": robot.contact_slice}
@@ -203,11 +205,12 @@ def summarize(paths: list[str]) -> str:
                    "phase / of the gait's own phase (Hilbert phase of the joints' first principal component) explains "
                    "(fit on the first half, scored on the second); gain clock / own: that share times the mean "
                    "per-dimension variance, what a perfect clock-decoding gain (e_0 - e_c) would pay per step for this "
-                   "motion against this phase; phase lock: what the phase-lock term (learned/extensions/phase_lock.py, "
-                   "tau 1 s) pays per step on average before its coefficient and ramp (— where not measured).\n")
+                   "motion against this phase; phase lock joints / feet: what the phase-lock term "
+                   "(learned/extensions/phase_lock.py, tau 1 s) on the joints / on the feet's contacts pays per step "
+                   "on average before its coefficient and ramp (— where not measured).\n")
         head = ["controller", "omega", "cycle", "stride", "action peak / share", "clipped", "joint peak / share",
                 "joint amp.", "tracking", "obs R2 clock / clock/2 / own", "obs R2 clock: body / joints / contacts",
-                "gain clock / own", "phase lock"]
+                "gain clock / own", "phase lock joints / feet"]
         out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in closed:
             for x in r["rows"]:
@@ -219,7 +222,8 @@ def summarize(paths: list[str]) -> str:
                     f"{_f(x['obs_r2_clock'])} / {_f(x['obs_r2_clock_half'])} / {_f(x['obs_r2_own'])}",
                     f"{_f(x['obs_r2_clock_body'])} / {_f(x['obs_r2_clock_joints'])} / "
                     f"{_f(x['obs_r2_clock_contacts'])}",
-                    f"{_f(x['gain_clock'])} / {_f(x['gain_own'])}", _f(x.get("phase_lock_share"))]) + " |")
+                    f"{_f(x['gain_clock'])} / {_f(x['gain_own'])}",
+                    f"{_f(x.get('phase_lock_share'))} / {_f(x.get('feet_lock_share'))}"]) + " |")
         out.append("")
     if sweeps:
         out.append("Open loop (`--sweep`): a_j = sin(w t + phi_j) at full amplitude; joint amp. as above, joint share: "

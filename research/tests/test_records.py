@@ -414,12 +414,42 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     w = order["hc-cvae-beta3-s1"]["windows"]
     assert [round(x["progress"]) for x in w[:3]] + [round(w[-1]["progress"])] == [163, 400, 471, 590]
     assert (round(w[1]["tracking_error"], 2), round(w[-1]["tracking_error"], 2)) == (0.20, 0.07)
-    later = ("hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3")  # trained after it
+    top_first = ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")
+    later = ("hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3") + top_first  # trained after it
     others = [r["windows"][-1]["progress"] for n, r in order.items() if n != "hc-cvae-beta3-s1" and n not in later]
     assert (round(min(others)), round(max(others))) == (699, 1987)
-    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [498, 674]
-    for k in (1, 2):  # slowest of every run at 0.5-0.7M and 0.8-1.0M
-        assert min(order, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
+    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [494, 498, 528, 674]
+    for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower
+        before = [n for n in order if n not in top_first]
+        assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
+        assert all(order[n]["windows"][k]["progress"] < order["hc-cvae-beta3-s1"]["windows"][k]["progress"]
+                   for n in top_first)
+
+
+def test_the_top_first_phase_lock_runs_on_the_cycle_at_086m_fail_too_slow_and_off_it_at_the_top():
+    """research/halfcheetah/seeds/README.md: with omega 25 alone first and the phase-lock term from the first update,
+    seeds 2 and 3 (on the cycle at 0.86M) fail: 0 of 6 each, worst case per candidate over omega 10-25 315-510 and
+    267-396, the one candidate that walks (seed 2 at 1.597M) at slope 0.14, the one that modulates (seed 3 at
+    1.720M) at 395; on the cycle at omega 20 / 22.5 / 25 in 3 / 3 / 5 and 7 / 4 / 3 of 12 episodes."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    slips = json.load(open(os.path.join(d, "slips.json")))["runs"]
+    quoted = {2: ((315, 510), (3, 3, 5)), 3: ((267, 396), (7, 4, 3))}
+    for seed, (span, top) in quoted.items():
+        run = f"hc-cvae-lock5-top-s{seed}"
+        rows, _ = _one_failed_hc_run("phase-lock-5-top-first", run)
+        worst = [min(v["min_progress"] for w, v in r["per_omega"].items() if float(w) in (10, 15, 20, 25))
+                 for r in rows]
+        assert (round(min(worst)), round(max(worst))) == span
+        assert tuple(slips[run][w]["on_cycle"] for w in ("20", "22.5", "25")) == top
+        assert all(slips[run][w]["episodes"] == 12 for w in ("20", "22.5", "25"))
+        walk = [r for r in rows if r["walks"]]
+        mod = [r for r in rows if r["modulates"]]
+        if seed == 2:
+            assert [r["label"] for r in walk] == [f"{run}-1.597M"] and not mod
+            assert round(walk[0]["tracking"]["slope_vs_cycle"], 2) == 0.14
+        else:
+            assert [r["label"] for r in mod] == [f"{run}-1.720M"] and not walk
+            assert round(mod[0]["per_omega"]["25.0"]["min_progress"]) == 395
 
 
 def test_the_two_value_halfcheetah_runs_fail_with_one_gait_and_between_the_trained_omegas():
@@ -571,9 +601,9 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # pass), each predicted before it was judged: the last one is the rule's one miss
     # and the middle-first curriculum's seeds 1 (predicted to pass) and 2 (predicted to fail), as predicted, and the
     # phase-lock term's seed 1 (predicted to pass), as predicted, and its seeds 2 and 3 at 5 from the first update
-    # (predicted to fail), as predicted
-    assert got["0.860M"] == {"on_pass": 6, "on_fail": 1, "off_pass": 0, "off_fail": 15}
-    assert got["0.491M"] == {"on_pass": 3, "on_fail": 3, "off_pass": 3, "off_fail": 13}
+    # (predicted to fail), as predicted, and its seeds 2 and 3 with omega 25 first (predicted to pass), against it
+    assert got["0.860M"] == {"on_pass": 6, "on_fail": 3, "off_pass": 0, "off_fail": 15}
+    assert got["0.491M"] == {"on_pass": 3, "on_fail": 3, "off_pass": 3, "off_fail": 15}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
@@ -581,6 +611,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert late["hc-cvae-mid-s1"] == (True, True) and late["hc-cvae-mid-s2"] == (False, False)
     assert late["hc-cvae-lock-s1"] == (True, True)
     assert late["hc-cvae-lock5-early-s2"] == late["hc-cvae-lock5-early-s3"] == (False, False)
+    assert late["hc-cvae-lock5-top-s2"] == late["hc-cvae-lock5-top-s3"] == (True, False)
     # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3, the middle-first
     # curriculum's seeds 3-5, the phase-lock term's seeds 2-3 (at coefficients 1 and 5), its seed 1 at 5 from the
     # first update, its seeds 1-3 there with the policy told the omega and at 20, all off the cycle
@@ -590,13 +621,12 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
                                    "hc-cvae-lock5-s2", "hc-cvae-lock5-s3", "hc-cvae-lock5-early-s1",
                                    "hc-cvae-lock5-omega-s1", "hc-cvae-lock5-omega-s2", "hc-cvae-lock5-omega-s3",
                                    "hc-cvae-lock20-early-s1", "hc-cvae-lock20-early-s2",
-                                   "hc-cvae-lock20-early-s3", "hc-cvae-lock5-top-s1")} | {
-        # with omega 25 alone first: on the cycle at 0.86M, predicted to pass, not judged yet
-        r: (True, None) for r in ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")}
+                                   "hc-cvae-lock20-early-s3", "hc-cvae-lock5-top-s1")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
     assert round(ec.fisher_exact(6, 1, 0, 15), 4) == 0.0001 and round(ec.fisher_exact(3, 3, 3, 13), 2) == 0.28
+    assert round(ec.fisher_exact(6, 3, 0, 15), 4) == 0.0006 and round(ec.fisher_exact(3, 3, 3, 15), 2) == 0.14
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
@@ -640,6 +670,32 @@ def test_the_phase_lock_share_tells_the_stored_gaits_apart():
         assert " / ".join(f"{r['phase_lock_share']:.2f}" for r in rows) in readme.split(f"| {run} (")[1].split("\n")[0]
     quoted = f"would pay {min(on):.2f}-{max(on):.2f} per step, off it {min(off):.2f}-{max(off):.2f}"
     assert quoted in readme.replace("\n", " ") and min(on) > max(off)
+
+
+def test_the_feet_share_tells_joints_at_the_clock_over_feet_off_it_from_a_gait_on_the_cycle():
+    """docs/recipes.md, the phase-lock term on the feet: the quoted ranges, from the stored motion.py measurements."""
+    d = os.path.join(RESEARCH, "halfcheetah", "phase-lock")
+    doc = open(os.path.join(RESEARCH, "..", "docs", "recipes.md")).read().replace("\n", " ")
+
+    def rows(run):
+        return json.load(open(os.path.join(d, f"{run}.json")))["rows"]
+
+    def span(xs):
+        return f"{min(xs):.2f}-{max(xs):.2f}"
+
+    locked = rows("hc-cvae-lock5-omega-s2-0.860M")[1:]  # omega 15, 20, 25
+    strides = " / ".join(f"{r['stride_omega']:.1f}" for r in locked)
+    assert f"stride {strides} rad/s at omega 15 / 20 / 25" in doc
+    assert all(abs(r["stride_omega"] / (0.75 * r["cycle_omega"]) - 1) < 0.1 for r in locked[:2])
+    assert f"joints {span([r['phase_lock_share'] for r in locked])}, feet " \
+           f"{span([r['feet_lock_share'] for r in locked])}" in doc
+    on = rows("hc-cvae-gain4-s1")
+    assert all(abs(r["stride_omega"] / r["cycle_omega"] - 1) < 0.02 for r in on)
+    assert f"joints {span([r['phase_lock_share'] for r in on])}, feet {span([r['feet_lock_share'] for r in on])}" in doc
+    assert min(r["feet_lock_share"] for r in on) > max(r["feet_lock_share"] for r in locked)
+    top = rows("hc-cvae4-clock")[-1]
+    assert f"strides at {top['stride_omega']:.1f} rad/s (cycle {top['cycle_omega']:.1f}) with a feet share of " \
+           f"{top['feet_lock_share']:.2f}" in doc
 
 
 def test_the_phase_lock_term_passes_on_seed_1_as_predicted():
