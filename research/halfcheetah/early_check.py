@@ -21,7 +21,8 @@ import math
 import os
 import re
 
-ON_CYCLE = 0.10  # |observed / cycle - 1| at most this: the episode steps at the clock's cycle (as slips.py)
+from learned.screen import ON_CYCLE  # |observed / cycle - 1| at most this: on the cycle (the screen's rule)
+
 TOP = (20.0, 25.0)  # the omegas where the failing runs leave the clock
 
 

@@ -29,7 +29,8 @@ from fractions import Fraction
 
 import numpy as np
 
-ON_CYCLE = 0.10  # |observed / cycle - 1| above this: the episode leaves the cycle (as slips.py, early_check.py)
+from learned.screen import ON_CYCLE  # |observed / cycle - 1| at most this: on the cycle (the screen's rule)
+
 TOL = 0.02  # |r - p/q| at most this: locked p:q; and |observed / other cycle - 1| at most this
 FRACTIONS = tuple(sorted({Fraction(p, q) for q in range(2, 5) for p in range(1, q)}))  # 1/4 1/3 1/2 2/3 3/4
 TRAINED = (10.0, 15.0, 20.0, 25.0)

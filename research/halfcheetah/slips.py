@@ -19,7 +19,8 @@ from collections import Counter
 
 import numpy as np
 
-ON_CYCLE = 0.10  # |observed / cycle - 1| at most this: the episode steps at the clock's cycle
+from learned.screen import ON_CYCLE  # |observed / cycle - 1| at most this: on the cycle (the screen's rule)
+
 TRAINED = (10.0, 15.0, 20.0, 25.0)  # the 4-value p(omega); a 2-value run's off-cycle episodes are placed on it too
 
 
