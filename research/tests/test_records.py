@@ -359,6 +359,19 @@ def test_the_off_cycle_halfcheetah_strides_lock_to_the_clock():
         medians.append(statistics.median(r["observed"] for r in at))
         assert abs(medians[-1] / statistics.median(r["cycle"] for r in at) - 0.75) <= 0.01, w
     assert medians == sorted(medians) and medians[-1] - medians[0] > 5.0
+    # the README's counts are the stored ones
+    text = " ".join(open(os.path.join(d, "README.md")).read().split())
+    st = stored
+    for quoted in (f"{st['runs']} runs' selections and early checks",
+                   f"Of the {st['off']:,} episodes off the cycle, {st['locked_any']:,} "
+                   f"({st['locked_any'] / st['off']:.0%})".replace("%", " %"),
+                   f"of the {st['slower']:,} at 0.2-0.9 of it, "
+                   f"{st['slower_locked'] / st['slower']:.0%}".replace("%", " %"),
+                   f"({st['preferred']}, in {st['preferred_runs']} runs)",
+                   f"{st['slower_not_preferred_locked']} of the other {st['slower_not_preferred']} slower episodes "
+                   f"({st['slower_not_preferred_locked'] / st['slower_not_preferred']:.0%})".replace("%", " %"),
+                   "median " + " / ".join(f"{m:.1f}" for m in medians) + " rad/s"):
+        assert quoted in text, quoted
 
 
 def _one_failed_hc_run(arm: str, run: str) -> tuple[list[dict], tuple[float, float]]:
@@ -614,14 +627,18 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert late["hc-cvae-lock5-top-s2"] == late["hc-cvae-lock5-top-s3"] == (True, False)
     # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3, the middle-first
     # curriculum's seeds 3-5, the phase-lock term's seeds 2-3 (at coefficients 1 and 5), its seed 1 at 5 from the
-    # first update, its seeds 1-3 there with the policy told the omega and at 20, all off the cycle
+    # first update, its seeds 1-3 there with the policy told the omega and at 20, seeds 2-3 on the feet, all off the
+    # cycle
     assert {r: v for r, v in late.items() if v[1] is None} == {
         r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3", "hc-cvae-mid-s3",
                                    "hc-cvae-mid-s4", "hc-cvae-mid-s5", "hc-cvae-lock-s2", "hc-cvae-lock-s3",
                                    "hc-cvae-lock5-s2", "hc-cvae-lock5-s3", "hc-cvae-lock5-early-s1",
                                    "hc-cvae-lock5-omega-s1", "hc-cvae-lock5-omega-s2", "hc-cvae-lock5-omega-s3",
                                    "hc-cvae-lock20-early-s1", "hc-cvae-lock20-early-s2",
-                                   "hc-cvae-lock20-early-s3", "hc-cvae-lock5-top-s1")}
+                                   "hc-cvae-lock20-early-s3", "hc-cvae-lock5-top-s1",
+                                   "hc-cvae-feet5-early-s2", "hc-cvae-feet5-early-s3")} | {
+        # the phase-lock term on the feet from the first update: on the cycle at 0.86M, predicted to pass, not judged
+        "hc-cvae-feet5-early-s1": (True, None)}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
