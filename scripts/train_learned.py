@@ -182,6 +182,8 @@ def main(argv: list[str] | None = None) -> None:
         a.keep_every = keep * cfg.checkpoint_every
     check_keep_every(a.keep_every, cfg.checkpoint_every)  # before any seed starts
     out = a.out or os.path.join("runs", f"{a.env.split('Bullet')[0].lower()}-{a.variant}-s{a.seed}")
+    if a.screen:
+        return _train_screened(a, cfg, out)
     if a.train_seeds:
         from cpgbench.executor import make_executor
         from learned.multiseed import train_seeds
@@ -193,8 +195,6 @@ def main(argv: list[str] | None = None) -> None:
             print(f"{k:>24}: {m:.3f} ± {h:.3f} (95 % CI over {len(a.train_seeds)} seeds)")
         print(f"wrote {os.path.join(out, 'seeds_summary.json')}")
         return
-    if a.screen:
-        return _train_screened(a, cfg, out)
     print(header(cfg, a.recipe, out, a.resume), flush=True)
     last = train(cfg, out, resume=a.resume, keep_every=a.keep_every)
     print(f"done: {last.get('timesteps')} steps, mean return {last.get('ep_return', float('nan')):.1f}; "
