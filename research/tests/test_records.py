@@ -428,10 +428,10 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     assert [round(x["progress"]) for x in w[:3]] + [round(w[-1]["progress"])] == [163, 400, 471, 590]
     assert (round(w[1]["tracking_error"], 2), round(w[-1]["tracking_error"], 2)) == (0.20, 0.07)
     top_first = ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")
-    later = ("hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3") + top_first  # trained after it
+    later = ("hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3", "hc-cvae-feet5-early-s1") + top_first  # after it
     others = [r["windows"][-1]["progress"] for n, r in order.items() if n != "hc-cvae-beta3-s1" and n not in later]
     assert (round(min(others)), round(max(others))) == (699, 1987)
-    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [494, 498, 528, 674]
+    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [432, 494, 498, 528, 674]
     for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower
         before = [n for n in order if n not in top_first]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
@@ -463,6 +463,20 @@ def test_the_top_first_phase_lock_runs_on_the_cycle_at_086m_fail_too_slow_and_of
         else:
             assert [r["label"] for r in mod] == [f"{run}-1.720M"] and not walk
             assert round(mod[0]["per_omega"]["25.0"]["min_progress"]) == 395
+
+
+def test_the_feet_term_on_seed_1_stays_on_the_cycle_and_runs_too_slowly():
+    """research/halfcheetah/seeds/README.md: the phase-lock term on the feet from the first update, seed 1, fails:
+    0 of 6, slopes 0.92-1.01, four candidates monotonic (and modulating), 80 of 84 episodes on the cycle, each
+    candidate's worst case over omega 10-25 119-478, below the walk bar."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    rows, slopes = _one_failed_hc_run("phase-lock-5-feet-first-update", "hc-cvae-feet5-early-s1")
+    assert slopes == (0.92, 1.01)
+    assert sum(r["tracking"]["monotonic"] for r in rows) == sum(r["modulates"] for r in rows) == 4
+    worst = [min(v["min_progress"] for w, v in r["per_omega"].items() if float(w) in (10, 15, 20, 25)) for r in rows]
+    assert (round(min(worst)), round(max(worst))) == (119, 478) and not any(r["walks"] for r in rows)
+    slips = json.load(open(os.path.join(d, "slips.json")))["runs"]["hc-cvae-feet5-early-s1"]
+    assert (sum(c["on_cycle"] for c in slips.values()), sum(c["episodes"] for c in slips.values())) == (80, 84)
 
 
 def test_the_two_value_halfcheetah_runs_fail_with_one_gait_and_between_the_trained_omegas():
@@ -615,8 +629,9 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # and the middle-first curriculum's seeds 1 (predicted to pass) and 2 (predicted to fail), as predicted, and the
     # phase-lock term's seed 1 (predicted to pass), as predicted, and its seeds 2 and 3 at 5 from the first update
     # (predicted to fail), as predicted, and its seeds 2 and 3 with omega 25 first (predicted to pass), against it
-    assert got["0.860M"] == {"on_pass": 6, "on_fail": 3, "off_pass": 0, "off_fail": 15}
-    assert got["0.491M"] == {"on_pass": 3, "on_fail": 3, "off_pass": 3, "off_fail": 15}
+    # and the feet term's seed 1 (predicted to pass), against it
+    assert got["0.860M"] == {"on_pass": 6, "on_fail": 4, "off_pass": 0, "off_fail": 15}
+    assert got["0.491M"] == {"on_pass": 3, "on_fail": 4, "off_pass": 3, "off_fail": 15}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
@@ -625,6 +640,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert late["hc-cvae-lock-s1"] == (True, True)
     assert late["hc-cvae-lock5-early-s2"] == late["hc-cvae-lock5-early-s3"] == (False, False)
     assert late["hc-cvae-lock5-top-s2"] == late["hc-cvae-lock5-top-s3"] == (True, False)
+    assert late["hc-cvae-feet5-early-s1"] == (True, False)
     # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3, the middle-first
     # curriculum's seeds 3-5, the phase-lock term's seeds 2-3 (at coefficients 1 and 5), its seed 1 at 5 from the
     # first update, its seeds 1-3 there with the policy told the omega and at 20, seeds 2-3 on the feet, all off the
@@ -636,14 +652,13 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
                                    "hc-cvae-lock5-omega-s1", "hc-cvae-lock5-omega-s2", "hc-cvae-lock5-omega-s3",
                                    "hc-cvae-lock20-early-s1", "hc-cvae-lock20-early-s2",
                                    "hc-cvae-lock20-early-s3", "hc-cvae-lock5-top-s1",
-                                   "hc-cvae-feet5-early-s2", "hc-cvae-feet5-early-s3")} | {
-        # the phase-lock term on the feet from the first update: on the cycle at 0.86M, predicted to pass, not judged
-        "hc-cvae-feet5-early-s1": (True, None)}
+                                   "hc-cvae-feet5-early-s2", "hc-cvae-feet5-early-s3")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
     assert round(ec.fisher_exact(6, 1, 0, 15), 4) == 0.0001 and round(ec.fisher_exact(3, 3, 3, 13), 2) == 0.28
     assert round(ec.fisher_exact(6, 3, 0, 15), 4) == 0.0006 and round(ec.fisher_exact(3, 3, 3, 15), 2) == 0.14
+    assert round(ec.fisher_exact(6, 4, 0, 15), 4) == 0.0012 and round(ec.fisher_exact(3, 4, 3, 15), 2) == 0.30
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
