@@ -21,7 +21,7 @@ import math
 import os
 import re
 
-from learned.screen import ON_CYCLE  # |observed / cycle - 1| at most this: on the cycle (the screen's rule)
+from learned.screen import ON_CYCLE, on_cycle  # the screen's tolerance and rule for stepping at the cycle
 
 TOP = (20.0, 25.0)  # the omegas where the failing runs leave the clock
 
@@ -37,8 +37,8 @@ def read_eval(path: str) -> dict[float, list[tuple[float, float]]]:
 
 
 def on_top_cycle(ev: dict[float, list[tuple[float, float]]], top=TOP) -> bool:
-    """Every episode at the top omegas steps at the cycle."""
-    return all(abs(o / c - 1.0) <= ON_CYCLE for w in top for o, c in ev[w])
+    """Every episode at the top omegas steps at the cycle: the early screen's rule (:func:`learned.screen.on_cycle`)."""
+    return on_cycle([{"observed_omega": o, "cycle_omega": c} for w in top for o, c in ev[w]])
 
 
 def agreement(rows: list[dict]) -> dict:
