@@ -49,8 +49,8 @@ def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | 
     (:meth:`TrainConfig.from_stored`, as ``ck["config_obj"]``); one-line errors for a missing file, a
     non-checkpoint (no ``config``, ``model`` or ``normalizer`` mapping), a config without ``env_id`` or
     ``variant`` (what the weights are for is never a default), a field of the wrong type, a removed option, or a
-    mismatched env/variant/config (``expect``: a resume's config, which may differ in ``timesteps`` and
-    ``workers`` only)."""
+    mismatched env/variant/config (``expect``: a resume's config, which may differ in ``timesteps``, ``workers``
+    and the phase-lock term's later coefficient only, :func:`_kept_by_resume`; the trainer checks those)."""
     if not os.path.exists(path):
         raise CpgbenchError(f"checkpoint not found: {path}")
     try:
@@ -78,13 +78,22 @@ def load_checkpoint(path: str, expect: TrainConfig | None = None, env_id: str | 
     if variant is not None and cfg.variant != variant:
         raise CpgbenchError(f"{path} is a {cfg.variant} checkpoint, not {variant}")
     if expect is not None:
-        a, b = cfg.to_dict(), expect.to_dict()
-        diff = [k for k in a if k not in ("timesteps", "workers") and a[k] != b.get(k)]
+        a, b = _kept_by_resume(cfg.to_dict()), _kept_by_resume(expect.to_dict())
+        diff = [k for k in a if a[k] != b.get(k)]
         if diff:
             raise CpgbenchError(f"{path} was trained with different settings ({', '.join(diff)}); "
                                 "resume with the same options")
     ck["config_obj"] = cfg
     return ck
+
+
+def _kept_by_resume(d: dict) -> dict:
+    """A config's dict without what a resume may change: the budget, the worker count, and the phase-lock term's
+    later coefficient (``until``, ``then``)."""
+    d = {k: v for k, v in d.items() if k not in ("timesteps", "workers")}
+    if isinstance(d.get("phase_lock"), dict):
+        d["phase_lock"] = {k: v for k, v in d["phase_lock"].items() if k not in ("until", "then")}
+    return d
 
 
 def repo_relative(path: str) -> str:

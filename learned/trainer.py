@@ -127,6 +127,22 @@ def budget_change(old: TrainConfig, new: TrainConfig, at: int) -> dict:
     return {"timesteps": at, "field": "timesteps", "from": old.timesteps, "to": new.timesteps}
 
 
+def phase_lock_change(old: TrainConfig, new: TrainConfig, at: int) -> dict:
+    """The record of a resume at ``at`` steps that changes the phase-lock term's schedule (``until``, ``then``;
+    every other setting of the term is the checkpoint's), refused where a rollout before ``at`` would have been paid
+    another coefficient: the resumed run is then the run the new settings train from the start."""
+    batch = new.num_envs * new.n_steps
+    for s in range(0, at, batch):
+        a, b = old.phase_lock.coef_at(s / old.timesteps), new.phase_lock.coef_at(s / new.timesteps)
+        if a != b:
+            raise CpgbenchError(f"--phase-lock-until/--phase-lock-then at a resume from {at} steps would change the "
+                                f"coefficient of the rollout at {s} steps ({a:g} -> {b:g}); they may change only "
+                                "what is paid from the resume point on")
+    keys = ("until", "then")
+    return {"timesteps": at, "field": "phase_lock", "from": {k: getattr(old.phase_lock, k) for k in keys},
+            "to": {k: getattr(new.phase_lock, k) for k in keys}}
+
+
 class RolloutBuffer:
     """The (T, N, ...) arrays one rollout fills, step by step."""
 
@@ -215,6 +231,9 @@ class Trainer:
         if old_cfg.timesteps != self.cfg.timesteps:  # another budget: recorded, refused where the ramp would jump
             # or the curriculum's end would cross the resume point
             self.changes.append(budget_change(old_cfg, self.cfg, ck["timesteps"]))
+        if old_cfg.phase_lock != self.cfg.phase_lock:  # another later coefficient: recorded, refused where it would
+            # have paid an earlier rollout otherwise
+            self.changes.append(phase_lock_change(old_cfg, self.cfg, ck["timesteps"]))
         try:
             self.agent.load_state_dict(ck["model"])
         except RuntimeError:
@@ -317,7 +336,8 @@ class Trainer:
         r_i, err = intrinsic_reward(self.cfg, d2, weight, self.obs_dim // 2)
         if err is not None:
             sums["tracking_error"] += float(err.mean())
-        step = extensions.Step(omega=w, clock_next=cn, next_obs=target, weight=weight, done=done)
+        step = extensions.Step(omega=w, clock_next=cn, next_obs=target, weight=weight, done=done,
+                               progress=self._progress())
         for ext in self.extensions:
             r_i = r_i + ext.reward(self.agent, step)
         sums["intrinsic"] += float(r_i.mean())

@@ -78,6 +78,12 @@ def make_parser() -> argparse.ArgumentParser:
     ap.add_argument("--phase-lock-signal", choices=["joints", "feet"], default="joints",
                     help="with --phase-lock: the motion it pays for, the joints' positions or the feet's contacts "
                          "(the stride the checks measure)")
+    ap.add_argument("--phase-lock-until", type=float, default=None, metavar="FRACTION",
+                    help="with --phase-lock: pay COEF through this fraction of the run, then --phase-lock-then's "
+                         "(default 1: the whole run; 0.43 is the early screen's checkpoint)")
+    ap.add_argument("--phase-lock-then", type=float, default=None, metavar="COEF",
+                    help="with --phase-lock-until: the coefficient after it (default 0); a --resume may change "
+                         "both where they change only what is paid from the resume point on")
     _add_ppo_flags(ap, d)
     _add_run_flags(ap, d)
     return ap
@@ -147,9 +153,14 @@ def config_from_args(a: argparse.Namespace):
         raise CpgbenchError("--first-omegas and --first-omegas-until go together")
     if a.first_omegas is not None:
         over.update(first_omegas=tuple(a.first_omegas), first_omegas_until=a.first_omegas_until)
-    if a.phase_lock_signal != "joints" and not a.phase_lock:
-        raise CpgbenchError("--phase-lock-signal goes with --phase-lock COEF")
-    settings = {"phase_lock": {"signal": a.phase_lock_signal}}  # an extension's settings besides its coefficient
+    lock = {"signal": a.phase_lock_signal, "until": a.phase_lock_until, "then": a.phase_lock_then}
+    for name, value in lock.items():
+        if value not in (None, "joints") and not a.phase_lock:
+            raise CpgbenchError(f"--phase-lock-{name} goes with --phase-lock COEF")
+    if a.phase_lock_then is not None and a.phase_lock_until is None:
+        raise CpgbenchError("--phase-lock-then goes with --phase-lock-until FRACTION")
+    # an extension's settings besides its coefficient
+    settings = {"phase_lock": {k: v for k, v in lock.items() if v is not None}}
     for name, kind in EXTENSION_CONFIGS.items():  # --clock-decode, --mirror, --phase-lock COEF: 0 = off
         coef = getattr(a, name)
         if coef is not None:

@@ -150,8 +150,13 @@ def test_config_checks_and_round_trip():
         PhaseLockConfig(signal="torso")
     feet = TrainConfig(**LOCK, phase_lock=PhaseLockConfig(signal="feet"))
     assert TrainConfig.from_dict(feet.to_dict()) == feet
-    old = {**cfg.to_dict(), "phase_lock": {"coef": 0.5, "tau": 0.5}}  # stored before the signal existed
-    assert TrainConfig.from_dict(old).phase_lock.signal == "joints"
+    old = {**cfg.to_dict(), "phase_lock": {"coef": 0.5, "tau": 0.5}}  # stored before the signal and the schedule
+    assert TrainConfig.from_dict(old).phase_lock == PhaseLockConfig(coef=0.5, tau=0.5, signal="joints", until=1.0)
+    for bad in (0.0, 1.5, float("nan")):
+        with pytest.raises(CpgbenchError, match="until"):
+            PhaseLockConfig(until=bad)
+    with pytest.raises(CpgbenchError, match="then"):
+        PhaseLockConfig(until=0.5, then=-1.0)
     with pytest.raises(CpgbenchError, match="needs the clock recipe"):
         TrainConfig(env_id=HC, phase_lock=PhaseLockConfig())
     with pytest.raises(CpgbenchError, match="needs beta > 0"):
@@ -160,6 +165,43 @@ def test_config_checks_and_round_trip():
         TrainConfig.from_dict({**cfg.to_dict(), "phase_lock": {"coef": 1.0, "width": 2}})
     with pytest.raises(CpgbenchError, match="phase_lock.coef"):
         TrainConfig.from_dict({**cfg.to_dict(), "phase_lock": {"coef": "1"}})
+
+
+def test_the_coefficient_switches_at_until_and_the_reward_follows_it():
+    lock = PhaseLockConfig(coef=5.0, until=0.43, then=1.0)
+    assert [lock.coef_at(p) for p in (0.0, 0.4299, 0.43, 0.9)] == [5.0, 5.0, 1.0, 1.0]
+    assert PhaseLockConfig(coef=5.0).coef_at(0.999) == 5.0  # until 1: the whole run
+    paid = {}
+    for progress in (0.2, 0.5):
+        ext = PhaseLock(lock, HC)
+        ext.reset(1)
+        obs = np.zeros((1, 26))
+        for k in range(100):
+            t = k * CONTROL_DT
+            obs[:, robot_spec(HC).joint_position_slice] = np.cos(22.9 * t)
+            clock = torch.tensor([[math.cos(22.9 * t), math.sin(22.9 * t)]]).repeat(1, 13)
+            r = ext.reward(None, Step(omega=torch.ones(1, 1), clock_next=clock, next_obs=obs, weight=1.0,
+                                      done=np.zeros(1, dtype=bool), progress=progress))
+        paid[progress] = float(r[0])
+    assert paid[0.2] > 0.0 and paid[0.5] == pytest.approx(paid[0.2] / 5.0)
+
+
+def test_a_resume_may_change_only_the_coefficient_still_to_come():
+    from learned.trainer import phase_lock_change
+
+    def cfg(**lock):
+        return TrainConfig(**LOCK, timesteps=4096, num_envs=2, n_steps=128,
+                           phase_lock=PhaseLockConfig(coef=5.0, **lock))
+
+    at = 2048  # half the run: rollouts at 0, 256, ..., 1792 steps are done
+    assert phase_lock_change(cfg(), cfg(until=0.5, then=1.0), at) == {
+        "timesteps": at, "field": "phase_lock", "from": {"until": 1.0, "then": 0.0}, "to": {"until": 0.5, "then": 1.0}}
+    assert phase_lock_change(cfg(until=0.9), cfg(until=0.5, then=2.0), at)["to"] == {"until": 0.5, "then": 2.0}
+    for new in (cfg(until=0.4, then=1.0), cfg(until=0.25)):  # the rollout at 1792 (or 1024) steps paid 5
+        with pytest.raises(CpgbenchError, match="would change the coefficient of the rollout at"):
+            phase_lock_change(cfg(), new, at)
+    with pytest.raises(CpgbenchError, match=r"rollout at 1024 steps \(1 -> 2\)"):
+        phase_lock_change(cfg(until=0.25, then=1.0), cfg(until=0.25, then=2.0), at)
 
 
 def test_reward_before_reset_is_a_clear_error():
@@ -180,8 +222,15 @@ def test_the_flag_sets_the_term_and_bad_use_is_a_one_line_error(tmp_path):
     assert tl.config_from_args(ap.parse_args(hc)).phase_lock is None
     assert tl.config_from_args(ap.parse_args([*hc, "--phase-lock", "5", "--phase-lock-signal", "feet"])).phase_lock \
         == PhaseLockConfig(coef=5.0, signal="feet")
-    p = run_script("train_learned", *hc, "--phase-lock-signal", "feet", "--out", tmp_path / "y")
-    assert p.returncode == 2 and "goes with --phase-lock COEF" in p.stderr
+    assert tl.config_from_args(ap.parse_args([*hc, "--phase-lock", "5", "--phase-lock-until", "0.43",
+                                              "--phase-lock-then", "1"])).phase_lock \
+        == PhaseLockConfig(coef=5.0, until=0.43, then=1.0)
+    for bad, says in ((["--phase-lock-signal", "feet"], "--phase-lock-signal goes with --phase-lock COEF"),
+                      (["--phase-lock-until", "0.5"], "--phase-lock-until goes with --phase-lock COEF"),
+                      (["--phase-lock", "1", "--phase-lock-then", "1"], "goes with --phase-lock-until"),
+                      (["--phase-lock", "1", "--phase-lock-until", "2"], "until (--phase-lock-until) must be in")):
+        p = run_script("train_learned", *hc, *bad, "--out", tmp_path / "y")
+        assert p.returncode == 2 and says in p.stderr and "Traceback" not in p.stderr, p.stderr
     p = run_script("train_learned", *hc, "--variant", "mlp", "--phase-lock", 1, "--out", tmp_path / "x")
     errors = [ln for ln in p.stderr.splitlines() if ln.startswith("error:")]
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
@@ -194,5 +243,34 @@ def test_a_short_run_pays_and_logs_the_share_and_resumes_exactly(tmp_path):
     args = ["--env", HC, "--warmup", 0, 0, "--phase-lock", 1, "--num-envs", 2, "--n-steps", 128,
             "--minibatches", 4, "--epochs", 2, "--checkpoint-every", 2, "--workers", 0]
     a, ra = train_split_and_resumed(tmp_path, args, 1024)
-    assert a["config"]["phase_lock"] == {"coef": 1.0, "tau": 1.0, "signal": "joints"}
+    assert a["config"]["phase_lock"] == {"coef": 1.0, "tau": 1.0, "signal": "joints", "until": 1.0, "then": 0.0}
     assert len(ra) == 4 and all(0.0 < float(r["phase_share"]) <= 1.0 for r in ra)
+
+
+@pytest.mark.slow
+def test_a_resume_that_switches_the_coefficient_later_is_the_run_switched_from_the_start(tmp_path):
+    """Trained with coefficient 5 to a checkpoint, then resumed with --phase-lock-until/--phase-lock-then: the same
+    weights and log as the run with that schedule from the start (the early screen's use: a heavy term up to the
+    screen, a lighter one after it); the switch changes the weights (a run never switched ends elsewhere)."""
+    from learned.checkpoint import load_checkpoint
+    from learned.trainer import train
+
+    def cfg(**lock):
+        return TrainConfig(**LOCK, warmup_start=0.0, warmup_end=0.0, timesteps=1024, num_envs=2, n_steps=128,
+                           minibatches=4, epochs=2, checkpoint_every=2, workers=0,
+                           phase_lock=PhaseLockConfig(coef=5.0, signal="feet", **lock))
+
+    switched = cfg(until=0.5, then=1.0)
+    train(switched, str(tmp_path / "from-start"), progress=False)
+    train(cfg(), str(tmp_path / "resumed"), progress=False, stop_at=512)
+    with pytest.raises(CpgbenchError, match="rollout at 256 steps"):
+        train(cfg(until=0.25, then=1.0), str(tmp_path / "resumed"), resume=True, progress=False)
+    train(switched, str(tmp_path / "resumed"), resume=True, progress=False)
+    train(cfg(), str(tmp_path / "never"), progress=False)
+    a, b, c = (load_checkpoint(str(tmp_path / d / "checkpoint.pt")) for d in ("from-start", "resumed", "never"))
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
+    assert any(not torch.equal(a["model"][k], c["model"][k]) for k in a["model"])
+    assert b["config_changes"] == [{"timesteps": 512, "field": "phase_lock", "from": {"until": 1.0, "then": 0.0},
+                                    "to": {"until": 0.5, "then": 1.0}}]
+    assert b["config_obj"] == switched

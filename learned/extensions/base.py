@@ -34,6 +34,7 @@ class Step:
     next_obs: np.ndarray  # (N, d): the normalized observation the action led to (the final one at an episode end)
     weight: float  # the intrinsic term's ramp weight for this rollout
     done: np.ndarray  # (N,): the episode ended at this step (the next step begins a new one)
+    progress: float = 0.0  # the fraction of the run's budget done when this rollout began
 
 
 class Extension:

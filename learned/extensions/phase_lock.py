@@ -11,7 +11,8 @@ with time constant ``tau`` (s) demodulate each joint's normalized position q_j a
     Z_j = <q_j e^{-i phi}> - <q_j> <e^{-i phi}>,   v_j = <q_j^2> - <q_j>^2     (<.>: the bias-corrected average)
     share = 2 sum_j |Z_j|^2 / (sum_j v_j + J * MOTION_FLOOR)  in [0, 1]
 
-and each step pays ``coef * ramp * share`` once the episode has run ``tau`` (one time constant; 0 before).  Joints
+and each step pays ``coef * ramp * share`` once the episode has run ``tau`` (one time constant; 0 before); from the
+first rollout at or past ``until`` (a fraction of the run; 1, the default, is never) ``then`` replaces ``coef``.  Joints
 moving as A cos(phi + theta_j) have share (A^2 / 2) / (A^2 / 2 + MOTION_FLOOR) (0.91 at A = 1); a stride at
 another frequency w' beats against the clock, and once the averages are a few ``tau`` old its share falls by
 1 / (1 + ((w - w') tau)^2) (at tau = 1 s: 0.03 for 17 against 22.9 rad/s; more early in an episode, and a stride
@@ -41,6 +42,8 @@ class PhaseLockConfig:
     coef: float = 1.0  # the term's coefficient (times the intrinsic term's ramp weight)
     tau: float = 1.0  # the moving averages' time constant (s)
     signal: str = "joints"  # one of SIGNALS
+    until: float = 1.0  # the fraction of the run that pays ``coef``: from the first rollout at or past it, ``then``
+    then: float = 0.0  # the coefficient after ``until`` (0: the share is still logged, and paid nothing)
 
     def __post_init__(self):
         if not (math.isfinite(self.coef) and self.coef > 0.0):
@@ -50,6 +53,14 @@ class PhaseLockConfig:
                                 f"got {self.tau}")
         if self.signal not in SIGNALS:
             raise CpgbenchError(f"phase lock signal must be one of {', '.join(SIGNALS)}, got {self.signal!r}")
+        if not (math.isfinite(self.until) and 0.0 < self.until <= 1.0):
+            raise CpgbenchError(f"phase lock until (--phase-lock-until) must be in (0, 1], got {self.until}")
+        if not (math.isfinite(self.then) and self.then >= 0.0):
+            raise CpgbenchError(f"phase lock then (--phase-lock-then) must be >= 0, got {self.then}")
+
+    def coef_at(self, progress: float) -> float:
+        """The coefficient of a rollout that begins at ``progress`` (a fraction of the run)."""
+        return self.coef if progress < self.until else self.then
 
     def check(self, cfg) -> None:
         """The term's needs in a training config (a :class:`learned.config.TrainConfig`)."""
@@ -121,7 +132,7 @@ class PhaseLock(Extension):
         share = self.avg.update(q, np.arctan2(c[:, 1], c[:, 0]))
         self.avg.reset(step.done)
         self._share_sum += float(share.mean())
-        return self.cfg.coef * step.weight * share
+        return self.cfg.coef_at(step.progress) * step.weight * share
 
     def rollout_log(self, n_steps: int) -> dict[str, float]:
         out = {"phase_share": self._share_sum / n_steps}
