@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import csv
 import glob
+import hashlib
 import os
 import re
 from fractions import Fraction
@@ -40,13 +41,20 @@ NAME = re.compile(r"eval_(?P<run>.+?)-(?P<steps>\d+\.\d+)M(?:-(?:r2|ho))?\.csv$"
 
 
 def episodes(folders: list[str]) -> list[dict]:
-    """Every learned-controller episode of every eval CSV under the folders, with the run it came from."""
-    rows = []
+    """Every learned-controller episode of every eval CSV under the folders, with the run it came from; a file
+    that repeats an earlier one byte for byte (a checkpoint's early check stored again under the name of a run
+    continued from it) is read once."""
+    rows, seen = [], set()
     for folder in folders:
         for path in sorted(glob.glob(os.path.join(folder, "**", "eval_*.csv"), recursive=True)):
             m = NAME.search(os.path.basename(path))
             if m is None:
                 continue
+            with open(path, "rb") as f:
+                digest = hashlib.sha256(f.read()).hexdigest()
+            if digest in seen:
+                continue
+            seen.add(digest)
             with open(path, newline="") as f:
                 for r in csv.DictReader(f):
                     if r["controller"] == "cpg":

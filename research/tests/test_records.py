@@ -428,10 +428,11 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     assert [round(x["progress"]) for x in w[:3]] + [round(w[-1]["progress"])] == [163, 400, 471, 590]
     assert (round(w[1]["tracking_error"], 2), round(w[-1]["tracking_error"], 2)) == (0.20, 0.07)
     top_first = ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")
-    later = ("hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3", "hc-cvae-feet5-early-s1") + top_first  # after it
+    later = ("hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3", "hc-cvae-feet5-early-s1", "hc-cvae-feet5then1-s1",
+             "hc-cvae-feet5then1-s1002") + top_first  # after it
     others = [r["windows"][-1]["progress"] for n, r in order.items() if n != "hc-cvae-beta3-s1" and n not in later]
     assert (round(min(others)), round(max(others))) == (699, 1987)
-    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [432, 494, 498, 528, 674]
+    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [432, 494, 498, 528, 674, 813, 1010]
     for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower
         before = [n for n in order if n not in top_first]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
@@ -630,8 +631,9 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # phase-lock term's seed 1 (predicted to pass), as predicted, and its seeds 2 and 3 at 5 from the first update
     # (predicted to fail), as predicted, and its seeds 2 and 3 with omega 25 first (predicted to pass), against it
     # and the feet term's seed 1 (predicted to pass), against it
-    assert got["0.860M"] == {"on_pass": 6, "on_fail": 4, "off_pass": 0, "off_fail": 15}
-    assert got["0.491M"] == {"on_pass": 3, "on_fail": 4, "off_pass": 3, "off_fail": 15}
+    # and the feet term light after 0.86M: seeds 1 and 1002 (predicted to pass), against it
+    assert got["0.860M"] == {"on_pass": 6, "on_fail": 6, "off_pass": 0, "off_fail": 15}
+    assert got["0.491M"] == {"on_pass": 3, "on_fail": 5, "off_pass": 3, "off_fail": 16}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
@@ -641,6 +643,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert late["hc-cvae-lock5-early-s2"] == late["hc-cvae-lock5-early-s3"] == (False, False)
     assert late["hc-cvae-lock5-top-s2"] == late["hc-cvae-lock5-top-s3"] == (True, False)
     assert late["hc-cvae-feet5-early-s1"] == (True, False)
+    assert late["hc-cvae-feet5then1-s1"] == late["hc-cvae-feet5then1-s1002"] == (True, False)
     # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3, the middle-first
     # curriculum's seeds 3-5, the phase-lock term's seeds 2-3 (at coefficients 1 and 5), its seed 1 at 5 from the
     # first update, its seeds 1-3 there with the policy told the omega and at 20, seeds 2-3 on the feet and their
@@ -660,6 +663,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert round(ec.fisher_exact(6, 1, 0, 15), 4) == 0.0001 and round(ec.fisher_exact(3, 3, 3, 13), 2) == 0.28
     assert round(ec.fisher_exact(6, 3, 0, 15), 4) == 0.0006 and round(ec.fisher_exact(3, 3, 3, 15), 2) == 0.14
     assert round(ec.fisher_exact(6, 4, 0, 15), 4) == 0.0012 and round(ec.fisher_exact(3, 4, 3, 15), 2) == 0.30
+    assert round(ec.fisher_exact(6, 6, 0, 15), 4) == 0.0031 and round(ec.fisher_exact(3, 5, 3, 16), 2) == 0.32
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
