@@ -113,7 +113,8 @@ def budget_change(old: TrainConfig, new: TrainConfig, at: int) -> dict:
     """The record of a resume at ``at`` steps that changes the run's budget (``--timesteps``) from ``old``'s to
     ``new``'s, refused where the intrinsic ramp's weight (a fraction of the budget) would jump there, or where the
     curriculum over omega (``first_omegas``, also a fraction) would end on one side of it under one budget and on the
-    other under the other.  A budget that changes after the ramp has ended keeps every later weight at 1; one that
+    other under the other, or where the phase-lock term's switch (a fraction too) would have paid a rollout before
+    it another coefficient.  A budget that changes after the ramp has ended keeps every later weight at 1; one that
     changes before the ramp has begun, or inside the curriculum under both budgets, moves their ends (in steps) with
     the budget."""
     w_old, w_new = intrinsic_weight(old, at / old.timesteps), intrinsic_weight(new, at / new.timesteps)
@@ -124,20 +125,29 @@ def budget_change(old: TrainConfig, new: TrainConfig, at: int) -> dict:
     if _in_first_omegas(old, at / old.timesteps) != _in_first_omegas(new, at / new.timesteps):
         raise CpgbenchError(f"--timesteps {new.timesteps} at a resume from {at} steps of {old.timesteps} would move "
                             f"the end of the first omegas past this point; resume with --timesteps {old.timesteps}")
+    _refuse_repaid_rollouts(old, new, at, f"--timesteps {new.timesteps}")
     return {"timesteps": at, "field": "timesteps", "from": old.timesteps, "to": new.timesteps}
+
+
+def _refuse_repaid_rollouts(old: TrainConfig, new: TrainConfig, at: int, what: str) -> None:
+    """A one-line error where ``new``'s phase-lock schedule (a fraction of its budget) would have paid a rollout
+    before ``at`` another coefficient than ``old``'s did."""
+    if old.phase_lock is None or new.phase_lock is None:
+        return
+    batch = new.num_envs * new.n_steps
+    for s in range(0, at, batch):
+        a, b = old.phase_lock.coef_at(s / old.timesteps), new.phase_lock.coef_at(s / new.timesteps)
+        if a != b:
+            raise CpgbenchError(f"{what} at a resume from {at} steps would change the phase-lock coefficient of the "
+                                f"rollout at {s} steps ({a:g} -> {b:g}); it may change only what is paid from the "
+                                "resume point on")
 
 
 def phase_lock_change(old: TrainConfig, new: TrainConfig, at: int) -> dict:
     """The record of a resume at ``at`` steps that changes the phase-lock term's schedule (``until``, ``then``;
     every other setting of the term is the checkpoint's), refused where a rollout before ``at`` would have been paid
     another coefficient: the resumed run is then the run the new settings train from the start."""
-    batch = new.num_envs * new.n_steps
-    for s in range(0, at, batch):
-        a, b = old.phase_lock.coef_at(s / old.timesteps), new.phase_lock.coef_at(s / new.timesteps)
-        if a != b:
-            raise CpgbenchError(f"--phase-lock-until/--phase-lock-then at a resume from {at} steps would change the "
-                                f"coefficient of the rollout at {s} steps ({a:g} -> {b:g}); they may change only "
-                                "what is paid from the resume point on")
+    _refuse_repaid_rollouts(old, new, at, "--phase-lock-until/--phase-lock-then")
     keys = ("until", "then")
     return {"timesteps": at, "field": "phase_lock", "from": {k: getattr(old.phase_lock, k) for k in keys},
             "to": {k: getattr(new.phase_lock, k) for k in keys}}
@@ -204,7 +214,7 @@ class Trainer:
         self.gen = torch.Generator().manual_seed(cfg.seed)
         # the code that runs is the code at start: HEAD may move while a long run goes on
         self.commits: list[str] = []
-        self.changes: list[dict] = []  # budget changes at a resume (budget_change)
+        self.changes: list[dict] = []  # what a resume changed (budget_change, phase_lock_change)
         self.code_commit = git_commit()
         if resume:
             self._resume()

@@ -198,10 +198,27 @@ def test_a_resume_may_change_only_the_coefficient_still_to_come():
         "timesteps": at, "field": "phase_lock", "from": {"until": 1.0, "then": 0.0}, "to": {"until": 0.5, "then": 1.0}}
     assert phase_lock_change(cfg(until=0.9), cfg(until=0.5, then=2.0), at)["to"] == {"until": 0.5, "then": 2.0}
     for new in (cfg(until=0.4, then=1.0), cfg(until=0.25)):  # the rollout at 1792 (or 1024) steps paid 5
-        with pytest.raises(CpgbenchError, match="would change the coefficient of the rollout at"):
+        with pytest.raises(CpgbenchError, match="would change the phase-lock coefficient of the rollout at"):
             phase_lock_change(cfg(), new, at)
     with pytest.raises(CpgbenchError, match=r"rollout at 1024 steps \(1 -> 2\)"):
         phase_lock_change(cfg(until=0.25, then=1.0), cfg(until=0.25, then=2.0), at)
+
+
+def test_a_resume_may_not_move_the_switch_before_the_resume_point_by_changing_the_budget():
+    """The switch is a fraction of the budget: a longer budget at a resume past the switch would pay the next
+    rollouts the first coefficient again, so it is refused; one that keeps every done rollout's coefficient is
+    recorded as a budget change."""
+    from learned.trainer import budget_change
+
+    def cfg(timesteps, until=0.5):
+        return TrainConfig(**LOCK, timesteps=timesteps, num_envs=2, n_steps=128, warmup_start=0.0, warmup_end=0.0,
+                           phase_lock=PhaseLockConfig(coef=5.0, until=until, then=1.0))  # no ramp: the arm's
+
+    # at 3072 of 4096 the rollouts at 2048-2816 paid 1; under 8192 they would have paid 5
+    with pytest.raises(CpgbenchError, match=r"--timesteps 8192 .* rollout at 2048 steps \(1 -> 5\)"):
+        budget_change(cfg(4096), cfg(8192), 3072)
+    assert budget_change(cfg(4096), cfg(8192), 1792)["to"] == 8192  # before the switch under both
+    assert budget_change(cfg(4096), cfg(8192, until=0.25), 3072)["to"] == 8192  # the same step, 2048, under both
 
 
 def test_reward_before_reset_is_a_clear_error():
