@@ -429,10 +429,11 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     assert (round(w[1]["tracking_error"], 2), round(w[-1]["tracking_error"], 2)) == (0.20, 0.07)
     top_first = ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")
     later = ("hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3", "hc-cvae-feet5-early-s1", "hc-cvae-feet5then1-s1",
-             "hc-cvae-feet5then1-s1002") + top_first  # after it
+             "hc-cvae-feet5then1-s1002", "hc-cvae-feet5then2.5-s1", "hc-cvae-feet5then2.5-s1002") + top_first
     others = [r["windows"][-1]["progress"] for n, r in order.items() if n != "hc-cvae-beta3-s1" and n not in later]
     assert (round(min(others)), round(max(others))) == (699, 1987)
-    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [432, 494, 498, 528, 674, 813, 1010]
+    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [432, 494, 498, 528, 674, 813, 903,
+                                                                                 1010, 1549]
     for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower
         before = [n for n in order if n not in top_first]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
@@ -478,6 +479,51 @@ def test_the_feet_term_on_seed_1_stays_on_the_cycle_and_runs_too_slowly():
     assert (round(min(worst)), round(max(worst))) == (119, 478) and not any(r["walks"] for r in rows)
     slips = json.load(open(os.path.join(d, "slips.json")))["runs"]["hc-cvae-feet5-early-s1"]
     assert (sum(c["on_cycle"] for c in slips.values()), sum(c["episodes"] for c in slips.values())) == (80, 84)
+
+
+def _curve(d: str, run: str) -> list[dict]:
+    with open(os.path.join(d, "curves", f"{run}.csv")) as f:
+        return list(csv.DictReader(f))
+
+
+def _same_logged_values(a: dict, b: dict) -> bool:
+    """Two training-log rows equal in every value but the timings (NaN equal to NaN)."""
+    timing = ("wall_s", "env_steps_per_s", "collect_s", "update_s")
+    return all(a[k] == b[k] or (a[k] == b[k] == "nan") for k in a if k not in timing)
+
+
+def test_the_feet_term_at_2_5_after_the_screen_passes_on_seed_1_and_fails_on_the_restart_of_seed_2():
+    """research/halfcheetah/seeds/README.md, the feet term heavy up to the screen and 2.5 after it: seed 1 chooses
+    1.475M (2 of 6 pass both stages) and passes held-out with the quoted worst cases; seed 1002 fails (0 of 6, every
+    candidate above the walk bar, worst case 573-823, slopes 0.36-0.75, none monotonic; 0 of 12 episodes on the cycle
+    at omega 20 and 22.5, 6 of 12 at 25). Both trained from the start: their logs are the feet arm's through update
+    210 (0.86M steps), the screen's checkpoint, and part at 211, the first rollout paid 2.5."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    readme = open(os.path.join(d, "README.md")).read()
+    assert json.load(open(os.path.join(d, "summary.json")))["arms"]["phase-lock-5-feet-then-2.5"]["runs"] == [
+        "hc-cvae-feet5then2.5-s1", "hc-cvae-feet5then2.5-s1002"]
+    sel = json.load(open(os.path.join(d, "hc-cvae-feet5then2.5-s1", "selection.json")))
+    assert sel["chosen"] == "hc-cvae-feet5then2.5-s1-1.475M" and sel["passes_heldout"]
+    assert sel["configs"] and all(
+        c["phase_lock"] == {"coef": 5.0, "tau": 1.0, "signal": "feet", "until": 0.43, "then": 2.5}
+        and c["warmup_start"] == c["warmup_end"] == 0.0 for c in sel["configs"].values())
+    rows = json.load(open(os.path.join(d, "hc-cvae-feet5then2.5-s1", "check.json")))["runs"]
+    second = [r["label"] for r in rows if r["label"].endswith("-r2") and r["passes"]]
+    assert second == ["hc-cvae-feet5then2.5-s1-1.475M-r2", "hc-cvae-feet5then2.5-s1-1.999M-r2"]
+    row = "| seed 1, feet term 5 up to the screen, 2.5 after | 1.475M | "
+    _assert_walks_as_quoted(d, "hc-cvae-feet5then2.5-s1", row, readme)
+    rows, slopes = _one_failed_hc_run("phase-lock-5-feet-then-2.5", "hc-cvae-feet5then2.5-s1002")
+    assert slopes == (0.36, 0.75) and not any(r["tracking"]["monotonic"] for r in rows)
+    worst = [min(v["min_progress"] for w, v in r["per_omega"].items() if float(w) in (10, 15, 20, 25)) for r in rows]
+    assert (round(min(worst)), round(max(worst))) == (573, 823) and all(r["walks"] for r in rows)
+    on = json.load(open(os.path.join(d, "slips.json")))["runs"]["hc-cvae-feet5then2.5-s1002"]
+    assert [(on[w]["on_cycle"], on[w]["episodes"]) for w in ("20", "22.5", "25")] == [(0, 12), (0, 12), (6, 12)]
+    for run, base in (("hc-cvae-feet5then2.5-s1", "hc-cvae-feet5-early-s1"),
+                      ("hc-cvae-feet5then2.5-s1002", "hc-cvae-feet5then1-s1002")):
+        new, old = _curve(d, run), _curve(d, base)
+        assert len(new) == len(old) == 488
+        assert all(_same_logged_values(a, b) for a, b in zip(new[:210], old[:210])), run
+        assert not _same_logged_values(new[210], old[210]), run
 
 
 def test_the_two_value_halfcheetah_runs_fail_with_one_gait_and_between_the_trained_omegas():
@@ -632,8 +678,9 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # (predicted to fail), as predicted, and its seeds 2 and 3 with omega 25 first (predicted to pass), against it
     # and the feet term's seed 1 (predicted to pass), against it
     # and the feet term light after 0.86M: seeds 1 and 1002 (predicted to pass), against it
-    assert got["0.860M"] == {"on_pass": 6, "on_fail": 6, "off_pass": 0, "off_fail": 15}
-    assert got["0.491M"] == {"on_pass": 3, "on_fail": 5, "off_pass": 3, "off_fail": 16}
+    # and the feet term at 2.5 after 0.86M: seeds 1 (predicted to pass), as predicted, and 1002 (the same), against it
+    assert got["0.860M"] == {"on_pass": 7, "on_fail": 7, "off_pass": 0, "off_fail": 15}
+    assert got["0.491M"] == {"on_pass": 4, "on_fail": 5, "off_pass": 3, "off_fail": 17}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
@@ -644,6 +691,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert late["hc-cvae-lock5-top-s2"] == late["hc-cvae-lock5-top-s3"] == (True, False)
     assert late["hc-cvae-feet5-early-s1"] == (True, False)
     assert late["hc-cvae-feet5then1-s1"] == late["hc-cvae-feet5then1-s1002"] == (True, False)
+    assert late["hc-cvae-feet5then2.5-s1"] == (True, True) and late["hc-cvae-feet5then2.5-s1002"] == (True, False)
     # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3, the middle-first
     # curriculum's seeds 3-5, the phase-lock term's seeds 2-3 (at coefficients 1 and 5), its seed 1 at 5 from the
     # first update, its seeds 1-3 there with the policy told the omega and at 20, seeds 2-3 on the feet and their
@@ -664,6 +712,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert round(ec.fisher_exact(6, 3, 0, 15), 4) == 0.0006 and round(ec.fisher_exact(3, 3, 3, 15), 2) == 0.14
     assert round(ec.fisher_exact(6, 4, 0, 15), 4) == 0.0012 and round(ec.fisher_exact(3, 4, 3, 15), 2) == 0.30
     assert round(ec.fisher_exact(6, 6, 0, 15), 4) == 0.0031 and round(ec.fisher_exact(3, 5, 3, 16), 2) == 0.32
+    assert round(ec.fisher_exact(7, 7, 0, 15), 4) == 0.0022 and round(ec.fisher_exact(4, 5, 3, 17), 2) == 0.16
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
