@@ -429,11 +429,12 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     assert (round(w[1]["tracking_error"], 2), round(w[-1]["tracking_error"], 2)) == (0.20, 0.07)
     top_first = ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")
     later = ("hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3", "hc-cvae-feet5-early-s1", "hc-cvae-feet5then1-s1",
-             "hc-cvae-feet5then1-s1002", "hc-cvae-feet5then2.5-s1", "hc-cvae-feet5then2.5-s1002") + top_first
+             "hc-cvae-feet5then1-s1002", "hc-cvae-feet5then1-s1003", "hc-cvae-feet5then2.5-s1",
+             "hc-cvae-feet5then2.5-s1002", "hc-cvae-feet5then2.5-s1003") + top_first
     others = [r["windows"][-1]["progress"] for n, r in order.items() if n != "hc-cvae-beta3-s1" and n not in later]
     assert (round(min(others)), round(max(others))) == (699, 1987)
-    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [432, 494, 498, 528, 674, 813, 903,
-                                                                                 1010, 1549]
+    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [432, 494, 498, 528, 674, 813, 872,
+                                                                                 903, 1010, 1044, 1549]
     for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower
         before = [n for n in order if n not in top_first]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
@@ -501,7 +502,7 @@ def test_the_feet_term_at_2_5_after_the_screen_passes_on_seed_1_and_fails_on_the
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     readme = open(os.path.join(d, "README.md")).read()
     assert json.load(open(os.path.join(d, "summary.json")))["arms"]["phase-lock-5-feet-then-2.5"]["runs"] == [
-        "hc-cvae-feet5then2.5-s1", "hc-cvae-feet5then2.5-s1002"]
+        "hc-cvae-feet5then2.5-s1", "hc-cvae-feet5then2.5-s1002", "hc-cvae-feet5then2.5-s1003"]
     sel = json.load(open(os.path.join(d, "hc-cvae-feet5then2.5-s1", "selection.json")))
     assert sel["chosen"] == "hc-cvae-feet5then2.5-s1-1.475M" and sel["passes_heldout"]
     assert sel["configs"] and all(
@@ -524,6 +525,32 @@ def test_the_feet_term_at_2_5_after_the_screen_passes_on_seed_1_and_fails_on_the
         assert len(new) == len(old) == 488
         assert all(_same_logged_values(a, b) for a, b in zip(new[:210], old[:210])), run
         assert not _same_logged_values(new[210], old[210]), run
+
+
+def test_seed_1003_fails_in_both_arms_light_after_the_screen_as_predicted():
+    """research/halfcheetah/seeds/README.md: seed 3's restart 1003, off the cycle at 0.86M, fails at 1 after the
+    screen (0 of 6, slopes 0.28-0.90, worst case 385-900, three above the walk bar, 1 of 12 episodes on the cycle
+    at 22.5) and at 2.5 (slopes 0.20-0.91, worst case 195-784, five above it); the two runs are one to 0.86M; the
+    arms are 0 of 3 and 1 of 3."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    arms = json.load(open(os.path.join(d, "summary.json")))["arms"]
+    assert (arms["phase-lock-5-feet-then-1"]["passes_heldout"], arms["phase-lock-5-feet-then-1"]["of"]) == (0, 3)
+    assert (arms["phase-lock-5-feet-then-2.5"]["passes_heldout"], arms["phase-lock-5-feet-then-2.5"]["of"]) == (1, 3)
+    on = json.load(open(os.path.join(d, "slips.json")))["runs"]
+    for arm, run, slopes, worst, walk in (("phase-lock-5-feet-then-1", "hc-cvae-feet5then1-s1003", (0.28, 0.90),
+                                            (385, 900), 3),
+                                           ("phase-lock-5-feet-then-2.5", "hc-cvae-feet5then2.5-s1003", (0.20, 0.91),
+                                            (195, 784), 5)):
+        rows, got = _one_failed_hc_run(arm, run)
+        assert got == slopes and not any(r["tracking"]["monotonic"] for r in rows), run
+        w = [min(v["min_progress"] for k, v in r["per_omega"].items() if float(k) in (10, 15, 20, 25)) for r in rows]
+        assert (round(min(w)), round(max(w))) == worst and sum(r["walks"] for r in rows) == walk, run
+    assert (on["hc-cvae-feet5then1-s1003"]["22.5"]["on_cycle"], on["hc-cvae-feet5then1-s1003"]["22.5"]["episodes"]) \
+        == (1, 12)
+    assert [on["hc-cvae-feet5then2.5-s1003"][w]["on_cycle"] for w in ("15", "17.5", "20", "22.5", "25")] == \
+        [8, 6, 5, 4, 2]
+    a, b = _curve(d, "hc-cvae-feet5then1-s1003"), _curve(d, "hc-cvae-feet5then2.5-s1003")
+    assert all(_same_logged_values(x, y) for x, y in zip(a[:210], b[:210])) and not _same_logged_values(a[210], b[210])
 
 
 def test_the_two_value_halfcheetah_runs_fail_with_one_gait_and_between_the_trained_omegas():
@@ -679,8 +706,9 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # and the feet term's seed 1 (predicted to pass), against it
     # and the feet term light after 0.86M: seeds 1 and 1002 (predicted to pass), against it
     # and the feet term at 2.5 after 0.86M: seeds 1 (predicted to pass), as predicted, and 1002 (the same), against it
-    assert got["0.860M"] == {"on_pass": 7, "on_fail": 7, "off_pass": 0, "off_fail": 15}
-    assert got["0.491M"] == {"on_pass": 4, "on_fail": 5, "off_pass": 3, "off_fail": 17}
+    # and seed 1003 of both (predicted to fail), as predicted
+    assert got["0.860M"] == {"on_pass": 7, "on_fail": 7, "off_pass": 0, "off_fail": 17}
+    assert got["0.491M"] == {"on_pass": 4, "on_fail": 5, "off_pass": 3, "off_fail": 19}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
@@ -692,6 +720,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert late["hc-cvae-feet5-early-s1"] == (True, False)
     assert late["hc-cvae-feet5then1-s1"] == late["hc-cvae-feet5then1-s1002"] == (True, False)
     assert late["hc-cvae-feet5then2.5-s1"] == (True, True) and late["hc-cvae-feet5then2.5-s1002"] == (True, False)
+    assert late["hc-cvae-feet5then1-s1003"] == late["hc-cvae-feet5then2.5-s1003"] == (False, False)
     # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3, the middle-first
     # curriculum's seeds 3-5, the phase-lock term's seeds 2-3 (at coefficients 1 and 5), its seed 1 at 5 from the
     # first update, its seeds 1-3 there with the policy told the omega and at 20, seeds 2-3 on the feet and their
@@ -713,6 +742,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert round(ec.fisher_exact(6, 4, 0, 15), 4) == 0.0012 and round(ec.fisher_exact(3, 4, 3, 15), 2) == 0.30
     assert round(ec.fisher_exact(6, 6, 0, 15), 4) == 0.0031 and round(ec.fisher_exact(3, 5, 3, 16), 2) == 0.32
     assert round(ec.fisher_exact(7, 7, 0, 15), 4) == 0.0022 and round(ec.fisher_exact(4, 5, 3, 17), 2) == 0.16
+    assert round(ec.fisher_exact(7, 7, 0, 17), 4) == 0.0013 and round(ec.fisher_exact(4, 5, 3, 19), 2) == 0.15
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
