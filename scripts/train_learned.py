@@ -157,8 +157,8 @@ def config_from_args(a: argparse.Namespace):
     for name, value in lock.items():
         if value not in (None, "joints") and not a.phase_lock:
             raise CpgbenchError(f"--phase-lock-{name} goes with --phase-lock COEF")
-    if a.phase_lock_then is not None and a.phase_lock_until is None:
-        raise CpgbenchError("--phase-lock-then goes with --phase-lock-until FRACTION")
+    if a.phase_lock_then is not None and a.phase_lock_until in (None, 1.0):
+        raise CpgbenchError("--phase-lock-then goes with --phase-lock-until FRACTION below 1 (at 1 it is never paid)")
     # an extension's settings besides its coefficient
     settings = {"phase_lock": {k: v for k, v in lock.items() if v is not None}}
     for name, kind in EXTENSION_CONFIGS.items():  # --clock-decode, --mirror, --phase-lock COEF: 0 = off

@@ -245,6 +245,7 @@ def test_the_flag_sets_the_term_and_bad_use_is_a_one_line_error(tmp_path):
     for bad, says in ((["--phase-lock-signal", "feet"], "--phase-lock-signal goes with --phase-lock COEF"),
                       (["--phase-lock-until", "0.5"], "--phase-lock-until goes with --phase-lock COEF"),
                       (["--phase-lock", "1", "--phase-lock-then", "1"], "goes with --phase-lock-until"),
+                      (["--phase-lock", "1", "--phase-lock-until", "1", "--phase-lock-then", "2"], "never paid"),
                       (["--phase-lock", "1", "--phase-lock-until", "2"], "until (--phase-lock-until) must be in")):
         p = run_script("train_learned", *hc, *bad, "--out", tmp_path / "y")
         assert p.returncode == 2 and says in p.stderr and "Traceback" not in p.stderr, p.stderr
