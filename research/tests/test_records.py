@@ -824,3 +824,40 @@ def test_the_phase_lock_term_passes_on_seed_1_as_predicted():
     assert sel["configs"] and all(c["phase_lock"] == {"coef": 1.0, "tau": 1.0} and c["first_omegas"] == []
                                   and c["omegas"] == [10.0, 15.0, 20.0, 25.0] for c in sel["configs"].values())
     _assert_walks_as_quoted(d, "hc-cvae-lock-s1", "| seed 1, phase-lock term | 1.966M | ", readme)
+
+
+def test_the_pooled_halfcheetah_rate_and_its_two_try_arithmetic_are_the_stored_verdicts():
+    """research/halfcheetah/seeds/README.md, when the outcome is decided: over every 4-value arm (summary.json, all
+    but the 2-value one) 7 of 29 runs trained to the end pass held-out; counting the 4-value runs screened off the
+    cycle at 0.86M and stopped as failures, 7 of 46 (a screened run that went on under another name, its early
+    checks copied there byte for byte, is counted once, judged); two tries and three of three as quoted."""
+    import hashlib
+
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    arms = json.load(open(os.path.join(d, "summary.json")))["arms"]
+    passed = sum(a["passes_heldout"] for n, a in arms.items() if n != "two-value")
+    trained = sum(a["of"] for n, a in arms.items() if n != "two-value")
+    rows = json.load(open(os.path.join(d, "early-check", "early_check.json")))["rows"]
+
+    def digest(run: str) -> str:
+        with open(os.path.join(d, "early-check", f"eval_{run}-0.860M.csv"), "rb") as f:
+            return hashlib.sha256(f.read()).hexdigest()
+
+    judged = {digest(r["run"]) for r in rows if r["at"] == "0.860M" and r["passes_heldout"] is not None}
+    stopped = [r["run"] for r in rows if r["at"] == "0.860M" and r["passes_heldout"] is None
+               and not r["on_top_cycle"] and r["run"].startswith("hc-cvae-") and not r["run"].startswith("hc-cvae-2v-")
+               and digest(r["run"]) not in judged]
+    assert "hc-cvae-feet5-early-s1003" not in stopped  # it went on, judged as hc-cvae-feet5then*-s1003
+    words = {17: "seventeen"}
+    n = trained + len(stopped)
+    p, q = passed / trained, passed / n
+    two_p, two_q = 1 - (1 - p) ** 2, 1 - (1 - q) ** 2
+    text = " ".join(open(os.path.join(d, "README.md")).read().split())
+    for quoted in (f"{passed} of {trained} runs trained to the end pass held-out",
+                   f"{passed} of the {trained} trained to the end, {p:.0%}".replace("%", " %"),
+                   f"{passed} of {n} counting the {words[len(stopped)]} runs screened off the cycle at 0.86M and "
+                   f"stopped as failures, {q:.0%}".replace("%", " %"),
+                   f"1 - ({trained - passed}/{trained})^2 = {two_p:.0%} (1 - ({n - passed}/{n})^2 = {two_q:.0%})"
+                   .replace("%", " %"),
+                   f"three of three about 1 time in {round(1 / two_p ** 3)} (1 in {round(1 / two_q ** 3)})"):
+        assert quoted in text, quoted
