@@ -49,6 +49,7 @@ LOG_COLUMNS = ("update", "timesteps", "wall_s", "env_steps_per_s", "collect_s", 
                "ep_length", "ep_progress", "intrinsic", "intrinsic_weight", "tracking_error", "beta", "lr",
                "policy_loss", "value_loss", "entropy", "neg_elbo", "kl", "recon", "approx_kl", "clip_frac",
                *extensions.COLUMNS)
+TIMING_COLUMNS = ("wall_s", "env_steps_per_s", "collect_s", "update_s")  # what two runs of one training differ in
 
 
 def _in_first_omegas(cfg: TrainConfig, progress: float) -> bool:
@@ -290,13 +291,14 @@ class Trainer:
         """One rollout of ``n_steps`` steps per env, and what it logs."""
         cfg = self.cfg
         buf = RolloutBuffer(cfg.n_steps, cfg.num_envs, self.obs_dim, self.act_dim, clock=self.clock is not None)
-        weight = intrinsic_weight(cfg, self._progress())
+        progress = self._progress()  # the same for the whole rollout: the counters move at the update
+        weight = intrinsic_weight(cfg, progress)
         sums = {"intrinsic": 0.0, "tracking_error": 0.0}
         # the encoder mean of the current observation: computed once per step and reused as the next step's mu_t
         # (the intrinsic reward's mu_{t+1} is the same encoding wherever no episode ended)
         mu = None
         for t in range(cfg.n_steps):
-            mu = self._step(buf, t, mu, weight, sums)
+            mu = self._step(buf, t, mu, weight, progress, sums)
         last_v = self.agent.value(_tensor(self.nobs), _tensor(self.omega[:, None])).numpy()
         tracked = self.clock is not None and self.agent.rep is not None and cfg.beta > 0
         log = {"intrinsic": sums["intrinsic"] / cfg.n_steps, "intrinsic_weight": weight,
@@ -305,7 +307,7 @@ class Trainer:
             log.update(ext.rollout_log(cfg.n_steps))
         return buf.rollout(last_v, cfg), log
 
-    def _step(self, buf: RolloutBuffer, t: int, mu: torch.Tensor | None, weight: float,
+    def _step(self, buf: RolloutBuffer, t: int, mu: torch.Tensor | None, weight: float, progress: float,
               sums: dict) -> torch.Tensor | None:
         """One control step of every env, stored at ``buf[t]``; returns the next step's mu_t (or ``None``)."""
         agent = self.agent
@@ -331,7 +333,7 @@ class Trainer:
         if agent.rep is not None and self.cfg.beta > 0:
             target = landed_obs(nobs_next, done, info.get("final_obs"), self.norm)
             mu_next, _ = agent.encode(_tensor(target), w)
-            reward = reward + self._intrinsic(mu, mu_next, w, cn, target, done, weight, sums)
+            reward = reward + self._intrinsic(mu, mu_next, w, cn, target, done, weight, progress, sums)
         final_v = self._truncation_values(trunc, info, w)
         buf.store(t, obs=self.nobs, prev_obs=self.prev_nobs, has_prev=self.has_prev, omega=self.omega[:, None],
                   actions=a.numpy(), logp=logp.numpy(), values=v.numpy(), rewards=self.norm.reward(reward, done),
@@ -339,15 +341,14 @@ class Trainer:
         self._end_episodes(r_e, info["progress"], done)
         return self._advance_state(done, nobs_next, clock_next, mu_next)
 
-    def _intrinsic(self, mu, mu_next, w, cn, target, done, weight: float, sums: dict) -> np.ndarray:
+    def _intrinsic(self, mu, mu_next, w, cn, target, done, weight: float, progress: float, sums: dict) -> np.ndarray:
         """The intrinsic reward per env (:func:`intrinsic_reward` and every extension's), summed into ``sums``."""
         pred = self.agent.predict(mu, w) if cn is None else cn
         d2 = ((mu_next - pred) ** 2).sum(-1).numpy()
         r_i, err = intrinsic_reward(self.cfg, d2, weight, self.obs_dim // 2)
         if err is not None:
             sums["tracking_error"] += float(err.mean())
-        step = extensions.Step(omega=w, clock_next=cn, next_obs=target, weight=weight, done=done,
-                               progress=self._progress())
+        step = extensions.Step(omega=w, clock_next=cn, next_obs=target, weight=weight, done=done, progress=progress)
         for ext in self.extensions:
             r_i = r_i + ext.reward(self.agent, step)
         sums["intrinsic"] += float(r_i.mean())

@@ -10,6 +10,8 @@ import os
 import subprocess
 from contextlib import redirect_stderr, redirect_stdout
 
+from learned.trainer import TIMING_COLUMNS
+
 
 def run_script(name: str, *args, cwd=None) -> subprocess.CompletedProcess:
     """``python scripts/NAME.py ARGS`` in-process; ``SystemExit`` becomes the return code, any other exception
@@ -31,7 +33,6 @@ def run_script(name: str, *args, cwd=None) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())
 
 
-TIMING_COLUMNS = {"wall_s", "env_steps_per_s", "collect_s", "update_s"}
 
 
 def train_split_and_resumed(tmp_path, args: list, steps: int) -> tuple[dict, list[dict]]:

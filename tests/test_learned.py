@@ -17,7 +17,7 @@ from learned.checkpoint import build_agent, load_checkpoint
 from learned.config import CONFIG_VERSION, TrainConfig, table_defaults
 from learned.extensions import ClockDecodeConfig
 from learned.policy import LearnedController
-from learned.trainer import intrinsic_reward, intrinsic_weight, sample_omegas, train
+from learned.trainer import TIMING_COLUMNS, intrinsic_reward, intrinsic_weight, sample_omegas, train
 
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 TINY = dict(num_envs=2, n_steps=64, minibatches=4, epochs=2, workers=0, checkpoint_every=2)
@@ -443,11 +443,10 @@ def test_short_training_writes_checkpoint_that_loads_resumes_exactly_and_evaluat
     with pytest.raises(CpgbenchError, match=r"different settings \(lr\)"):
         train(replace(cfg, lr=1e-3), str(half), resume=True, progress=False)
     # the resumed log is the uninterrupted one, rows written before the resume included (ints stay ints)
-    timing = {"wall_s", "env_steps_per_s", "collect_s", "update_s"}
     ra, rb = (list(csv.DictReader(open(d / "progress.csv"))) for d in (full, half))
     assert [r["update"] for r in rb] == ["1", "2", "3", "4"]
-    assert [{k: v for k, v in r.items() if k not in timing} for r in ra] == \
-        [{k: v for k, v in r.items() if k not in timing} for r in rb]
+    assert [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in ra] == \
+        [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rb]
     # provenance names the code that ran: the commit at start, once per resumed segment that ran other code
     pa, pb = a["provenance"], b["provenance"]
     assert pa["git_commits"] == [pa["git_commit"]] and pb["git_commits"] == [pb["git_commit"]]

@@ -11,6 +11,7 @@ import pytest
 
 from learned.analysis import row_from_json
 from learned.selection import choose, clopper_pearson, failure_modes, merge_stages
+from learned.trainer import TIMING_COLUMNS
 
 W = (10.0, 15.0, 20.0, 25.0)
 RESEARCH = os.path.join(os.path.dirname(__file__), "..")
@@ -489,8 +490,7 @@ def _curve(d: str, run: str) -> list[dict]:
 
 def _same_logged_values(a: dict, b: dict) -> bool:
     """Two training-log rows equal in every value but the timings (NaN equal to NaN)."""
-    timing = ("wall_s", "env_steps_per_s", "collect_s", "update_s")
-    return all(a[k] == b[k] or (a[k] == b[k] == "nan") for k in a if k not in timing)
+    return all(a[k] == b[k] for k in a if k not in TIMING_COLUMNS)
 
 
 def test_the_feet_term_at_2_5_after_the_screen_passes_on_seed_1_and_fails_on_the_restart_of_seed_2():
