@@ -527,6 +527,44 @@ def test_the_feet_term_at_2_5_after_the_screen_passes_on_seed_1_and_fails_on_the
         assert not _same_logged_values(new[210], old[210]), run
 
 
+def test_the_feet_term_at_3_5_after_the_screen_passes_on_the_restart_of_seed_2_and_is_too_slow_on_seed_1():
+    """research/halfcheetah/seeds/README.md, 3.5 after the screen: seed 1002 chooses 1.597M and passes held-out
+    with the quoted worst cases; seed 1 fails on the cycle and too slow at the top (0 of 6 candidates walk, slopes
+    0.52-1.01, four monotonic, worst case 385 at best at omega 25). Each went on from the 2.5 arm's 0.86M checkpoint
+    of its seed at 3.5: its log is that run's through update 210 and parts from it at 211; and after the switch
+    the seed that passed stepped at the cycle at the top at every kept checkpoint, the two that failed left it."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    readme = open(os.path.join(d, "README.md")).read()
+    sel = json.load(open(os.path.join(d, "hc-cvae-feet5then3.5-s1002", "selection.json")))
+    assert sel["chosen"] == "hc-cvae-feet5then3.5-s1002-1.597M" and sel["passes_heldout"]
+    rows = json.load(open(os.path.join(d, "hc-cvae-feet5then3.5-s1002", "check.json")))["runs"]
+    assert sum(r["passes"] for r in rows if r["label"].endswith("-r2")) == 5
+    for run in ("hc-cvae-feet5then3.5-s1002", "hc-cvae-feet5then3.5-s1"):
+        cfgs = json.load(open(os.path.join(d, run, "selection.json")))["configs"]
+        assert cfgs and all(c["phase_lock"] == {"coef": 5.0, "tau": 1.0, "signal": "feet", "until": 0.43, "then": 3.5}
+                            for c in cfgs.values()), run
+    _assert_walks_as_quoted(d, "hc-cvae-feet5then3.5-s1002",
+                            "| seed 2 (restart 1002), feet term 5 up to the screen, 3.5 after | 1.597M | ", readme)
+    rows, slopes = _one_failed_hc_run("phase-lock-5-feet-then-3.5", "hc-cvae-feet5then3.5-s1")
+    assert slopes == (0.52, 1.01) and sum(r["tracking"]["monotonic"] for r in rows) == 4
+    assert not any(r["walks"] for r in rows)
+    assert round(max(r["per_omega"]["25.0"]["min_progress"] for r in rows)) == 385
+    for run, base in (("hc-cvae-feet5then3.5-s1", "hc-cvae-feet5then2.5-s1"),
+                      ("hc-cvae-feet5then3.5-s1002", "hc-cvae-feet5then2.5-s1002")):
+        new, old = _curve(d, run), _curve(d, base)
+        assert len(new) == len(old) == 488
+        assert all(_same_logged_values(a, b) for a, b in zip(new[:210], old[:210])), run
+        assert not _same_logged_values(new[210], old[210]), run
+    after = json.load(open(os.path.join(d, "after-switch", "after_switch.json")))["rows"]
+    late = {}
+    for r in after:
+        late.setdefault(r["run"], []).append((r["at"], r["on_top_cycle"]))
+    for run in ("hc-cvae-feet5then3.5-s1002", "hc-cvae-feet5then2.5-s1"):
+        assert len(late[run]) == 4 and all(on for _, on in late[run]), run
+    assert not any(on for _, on in late["hc-cvae-feet5then2.5-s1002"])
+    assert [on for at, on in sorted(late["hc-cvae-feet5then3.5-s1"])] == [True, False, False, False]
+
+
 def test_seed_1003_fails_in_both_arms_light_after_the_screen_as_predicted():
     """research/halfcheetah/seeds/README.md: seed 3's restart 1003, off the cycle at 0.86M, fails at 1 after the
     screen (0 of 6, slopes 0.28-0.90, worst case 385-900, three above the walk bar, 1 of 12 episodes on the cycle
