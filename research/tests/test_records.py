@@ -563,6 +563,16 @@ def test_the_feet_term_at_3_5_after_the_screen_passes_on_the_restart_of_seed_2_a
         assert len(late[run]) == 4 and all(on for _, on in late[run]), run
     assert not any(on for _, on in late["hc-cvae-feet5then2.5-s1002"])
     assert [on for at, on in sorted(late["hc-cvae-feet5then3.5-s1"])] == [True, False, False, False]
+    assert [on for at, on in sorted(late["hc-cvae-feet5then3.5-s1004"])] == [False, True, True, True]
+    # restart 1004, off the cycle at its screen, fails held-out on one episode at omega 25 at three quarters of it
+    sel = json.load(open(os.path.join(d, "hc-cvae-feet5then3.5-s1004", "selection.json")))
+    assert sel["chosen"] == "hc-cvae-feet5then3.5-s1004-1.720M" and not sel["passes_heldout"]
+    held = json.load(open(os.path.join(d, "hc-cvae-feet5then3.5-s1004", "heldout.json")))["runs"][0]
+    assert held["walks"] and not held["tracking"]["monotonic"] and round(held["tracking"]["slope_vs_cycle"], 2) == 0.86
+    with open(os.path.join(d, "hc-cvae-feet5then3.5-s1004", "eval_hc-cvae-feet5then3.5-s1004-1.720M-ho.csv")) as f:
+        off = [r for r in csv.DictReader(f) if abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) > 0.1]
+    assert [(float(r["omega"]), round(float(r["observed_omega"]) / float(r["cycle_omega"]), 2)) for r in off] == \
+        [(25.0, 0.75)]
 
 
 def test_seed_1003_fails_in_both_arms_light_after_the_screen_as_predicted():
