@@ -545,6 +545,15 @@ def test_the_feet_term_at_3_5_after_the_screen_passes_on_the_restart_of_seed_2_a
                             for c in cfgs.values()), run
     _assert_walks_as_quoted(d, "hc-cvae-feet5then3.5-s1002",
                             "| seed 2 (restart 1002), feet term 5 up to the screen, 3.5 after | 1.597M | ", readme)
+    # restart 1003, off the cycle at its screen, passes: the screen's first miss off the cycle
+    sel = json.load(open(os.path.join(d, "hc-cvae-feet5then3.5-s1003", "selection.json")))
+    assert sel["chosen"] == "hc-cvae-feet5then3.5-s1003-1.966M" and sel["passes_heldout"]
+    _assert_walks_as_quoted(d, "hc-cvae-feet5then3.5-s1003",
+                            "| seed 3 (restart 1003), feet term 5 up to the screen, 3.5 after | 1.966M | ", readme)
+    with open(os.path.join(d, "hc-cvae-feet5then3.5-s1003", "eval_hc-cvae-feet5then3.5-s1003-1.966M-ho.csv")) as f:
+        assert all(abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) < 0.02 for r in csv.DictReader(f))
+    arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["phase-lock-5-feet-then-3.5"]
+    assert (arm["passes_heldout"], arm["of"]) == (2, 4)
     rows, slopes = _one_failed_hc_run("phase-lock-5-feet-then-3.5", "hc-cvae-feet5then3.5-s1")
     assert slopes == (0.52, 1.01) and sum(r["tracking"]["monotonic"] for r in rows) == 4
     assert not any(r["walks"] for r in rows)
