@@ -410,6 +410,10 @@ def test_with_beta_3_the_halfcheetah_gait_locks_to_a_third_of_the_clock_above_15
         assert abs(off[w]["off_observed_median"] / (off[w]["cycle"] / 3) - 1) < 0.02, w
 
 
+def end_beta3(order: dict) -> int:
+    return round(order["hc-cvae-beta3-s1"]["windows"][-1]["progress"])
+
+
 def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly_to_walk():
     """research/halfcheetah/seeds/README.md: beta 3 on seed 1 fails (0 of 6), yet 5 of its 6 candidates step at the
     cycle monotonically (slopes 0.99-1.00, the sixth 0.92) and 83 of its 84 episodes are on the cycle; each
@@ -429,13 +433,13 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     assert [round(x["progress"]) for x in w[:3]] + [round(w[-1]["progress"])] == [163, 400, 471, 590]
     assert (round(w[1]["tracking_error"], 2), round(w[-1]["tracking_error"], 2)) == (0.20, 0.07)
     top_first = ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")
-    later = ("hc-cvae-lock5-early-s2", "hc-cvae-lock5-early-s3", "hc-cvae-feet5-early-s1", "hc-cvae-feet5then1-s1",
-             "hc-cvae-feet5then1-s1002", "hc-cvae-feet5then1-s1003", "hc-cvae-feet5then2.5-s1",
-             "hc-cvae-feet5then2.5-s1002", "hc-cvae-feet5then2.5-s1003") + top_first
-    others = [r["windows"][-1]["progress"] for n, r in order.items() if n != "hc-cvae-beta3-s1" and n not in later]
-    assert (round(min(others)), round(max(others))) == (699, 1987)
-    assert sorted(round(order[n]["windows"][-1]["progress"]) for n in later) == [432, 494, 498, 528, 674, 813, 872,
-                                                                                 903, 1010, 1044, 1549]
+    end = {n: round(r["windows"][-1]["progress"]) for n, r in order.items() if n != "hc-cvae-beta3-s1"}
+    # at the end the slowest but five: later runs with the phase-lock term from the first update; every other run
+    # at 674-1,987
+    slower = sorted(n for n, v in end.items() if v < end_beta3(order))
+    assert sorted(end[n] for n in slower) == [432, 482, 494, 498, 528]
+    assert all(n.startswith(("hc-cvae-feet5", "hc-cvae-lock5-")) for n in slower)
+    assert (min(v for n, v in end.items() if n not in slower), max(end.values())) == (674, 1987)
     for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower
         before = [n for n in order if n not in top_first]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
