@@ -588,6 +588,35 @@ def test_the_feet_term_at_3_5_after_the_screen_passes_on_the_restart_of_seed_2_a
         [(25.0, 0.75)]
 
 
+def test_the_feet_term_at_3_after_the_screen_passes_on_seeds_1_and_2_and_fails_on_seed_3():
+    """research/halfcheetah/seeds/README.md, 3 after the screen: seed 1 chooses 1.475M and restart 1002 1.999M, both
+    pass held-out with the quoted worst cases, every held-out episode within 2 % of the cycle; restart 1003 (off the
+    cycle at 0.86M) fails, 0 of 6, slopes 0.37-0.75, none monotonic; the arm is 2 of 3. Each went on from the 2.5
+    arm's 0.86M checkpoint of its seed: its log is that run's through update 210 and parts from it at 211."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    readme = open(os.path.join(d, "README.md")).read()
+    arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["phase-lock-5-feet-then-3"]
+    assert arm["runs"] == ["hc-cvae-feet5then3-s1", "hc-cvae-feet5then3-s1002", "hc-cvae-feet5then3-s1003"]
+    assert (arm["passes_heldout"], arm["of"]) == (2, 3)
+    for run, chosen, row in (("hc-cvae-feet5then3-s1", "1.475M", "| seed 1, feet term 5 up to the screen, 3 after"),
+                             ("hc-cvae-feet5then3-s1002", "1.999M",
+                              "| seed 2 (restart 1002), feet term 5 up to the screen, 3 after")):
+        sel = json.load(open(os.path.join(d, run, "selection.json")))
+        assert sel["chosen"] == f"{run}-{chosen}" and sel["passes_heldout"], run
+        assert all(c["phase_lock"]["then"] == 3.0 and c["phase_lock"]["until"] == 0.43 for c in sel["configs"].values())
+        _assert_walks_as_quoted(d, run, f"{row} | {chosen} | ", readme)
+        with open(os.path.join(d, run, f"eval_{run}-{chosen}-ho.csv")) as f:
+            assert all(abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) < 0.02 for r in csv.DictReader(f))
+    rows, slopes = _one_failed_hc_run("phase-lock-5-feet-then-3", "hc-cvae-feet5then3-s1003")
+    assert slopes == (0.37, 0.75) and not any(r["tracking"]["monotonic"] for r in rows)
+    assert sum(r["walks"] for r in rows) == 3
+    for s_ in ("1", "1002", "1003"):
+        new, old = _curve(d, f"hc-cvae-feet5then3-s{s_}"), _curve(d, f"hc-cvae-feet5then2.5-s{s_}")
+        assert len(new) == len(old) == 488
+        assert all(_same_logged_values(a, b) for a, b in zip(new[:210], old[:210])), s_
+        assert not _same_logged_values(new[210], old[210]), s_
+
+
 def test_seed_1003_fails_in_both_arms_light_after_the_screen_as_predicted():
     """research/halfcheetah/seeds/README.md: seed 3's restart 1003, off the cycle at 0.86M, fails at 1 after the
     screen (0 of 6, slopes 0.28-0.90, worst case 385-900, three above the walk bar, 1 of 12 episodes on the cycle
@@ -768,9 +797,12 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # and the feet term light after 0.86M: seeds 1 and 1002 (predicted to pass), against it
     # and the feet term at 2.5 after 0.86M: seeds 1 (predicted to pass), as predicted, and 1002 (the same), against it
     # and seed 1003 of both (predicted to fail), as predicted
-    assert got["0.860M"] == {"on_pass": 7, "on_fail": 7, "off_pass": 0, "off_fail": 17}
-    assert got["0.491M"] == {"on_pass": 4, "on_fail": 5, "off_pass": 3, "off_fail": 19}
+    # and the feet term at 3.5 and 3 after 0.86M: seeds 1 and 1002 (predicted to pass), three of four as predicted;
+    # restarts 1003 (both) and 1004 (3.5; predicted to fail): 1003 at 3.5 passes, the screen's first miss off the cycle
+    assert got["0.860M"] == {"on_pass": 10, "on_fail": 8, "off_pass": 1, "off_fail": 19}
+    assert got["0.491M"] == {"on_pass": 5, "on_fail": 6, "off_pass": 6, "off_fail": 21}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
+    assert late["hc-cvae-feet5then3.5-s1003"] == (False, True) and late["hc-cvae-feet5then3.5-s1004"] == (False, False)
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
@@ -785,8 +817,8 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # screened at 0.86M and not judged: the 2-value CVAE's seed 2, the VAE's seeds 1-3, the middle-first
     # curriculum's seeds 3-5, the phase-lock term's seeds 2-3 (at coefficients 1 and 5), its seed 1 at 5 from the
     # first update, its seeds 1-3 there with the policy told the omega and at 20, seeds 2-3 on the feet and their
-    # restart 1003, all off the cycle, and the feet's restart 1002, on it (its continuation is judged under another
-    # name)
+    # restart 1003, all off the cycle, seed 4 of the feet term at 3.5 after it, off the cycle, and the feet's
+    # restart 1002, on it (its continuation is judged under another name)
     assert {r: v for r, v in late.items() if v[1] is None} == {"hc-cvae-feet5-early-s1002": (True, None)} | {
         r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3", "hc-cvae-mid-s3",
                                    "hc-cvae-mid-s4", "hc-cvae-mid-s5", "hc-cvae-lock-s2", "hc-cvae-lock-s3",
@@ -794,7 +826,8 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
                                    "hc-cvae-lock5-omega-s1", "hc-cvae-lock5-omega-s2", "hc-cvae-lock5-omega-s3",
                                    "hc-cvae-lock20-early-s1", "hc-cvae-lock20-early-s2",
                                    "hc-cvae-lock20-early-s3", "hc-cvae-lock5-top-s1",
-                                   "hc-cvae-feet5-early-s2", "hc-cvae-feet5-early-s3", "hc-cvae-feet5-early-s1003")}
+                                   "hc-cvae-feet5-early-s2", "hc-cvae-feet5-early-s3", "hc-cvae-feet5-early-s1003",
+                                   "hc-cvae-feet5then3.5-s4")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
@@ -909,7 +942,7 @@ def test_the_pooled_halfcheetah_rate_and_its_two_try_arithmetic_are_the_stored_v
                and not r["on_top_cycle"] and r["run"].startswith("hc-cvae-") and not r["run"].startswith("hc-cvae-2v-")
                and digest(r["run"]) not in judged]
     assert "hc-cvae-feet5-early-s1003" not in stopped  # it went on, judged as hc-cvae-feet5then*-s1003
-    words = {17: "seventeen"}
+    words = {17: "seventeen", 18: "eighteen"}
     n = trained + len(stopped)
     p, q = passed / trained, passed / n
     two_p, two_q = 1 - (1 - p) ** 2, 1 - (1 - q) ** 2
