@@ -497,6 +497,15 @@ def _same_logged_values(a: dict, b: dict) -> bool:
     return all(a[k] == b[k] for k in a if k not in TIMING_COLUMNS)
 
 
+def _parts_at_the_switch(d: str, run: str, base: str) -> None:
+    """``run``'s training log is ``base``'s, every logged value but the timings, through update 210 (0.86M steps,
+    the screen's checkpoint) and parts from it at 211, the first rollout at the coefficient after the switch."""
+    new, old = _curve(d, run), _curve(d, base)
+    assert len(new) == len(old) == 488
+    assert all(_same_logged_values(a, b) for a, b in zip(new[:210], old[:210])), run
+    assert not _same_logged_values(new[210], old[210]), run
+
+
 def test_the_feet_term_at_2_5_after_the_screen_passes_on_seed_1_and_fails_on_the_restart_of_seed_2():
     """research/halfcheetah/seeds/README.md, the feet term heavy up to the screen and 2.5 after it: seed 1 chooses
     1.475M (2 of 6 pass both stages) and passes held-out with the quoted worst cases; seed 1002 fails (0 of 6, every
@@ -525,10 +534,7 @@ def test_the_feet_term_at_2_5_after_the_screen_passes_on_seed_1_and_fails_on_the
     assert [(on[w]["on_cycle"], on[w]["episodes"]) for w in ("20", "22.5", "25")] == [(0, 12), (0, 12), (6, 12)]
     for run, base in (("hc-cvae-feet5then2.5-s1", "hc-cvae-feet5-early-s1"),
                       ("hc-cvae-feet5then2.5-s1002", "hc-cvae-feet5then1-s1002")):
-        new, old = _curve(d, run), _curve(d, base)
-        assert len(new) == len(old) == 488
-        assert all(_same_logged_values(a, b) for a, b in zip(new[:210], old[:210])), run
-        assert not _same_logged_values(new[210], old[210]), run
+        _parts_at_the_switch(d, run, base)
 
 
 def test_the_feet_term_at_3_5_after_the_screen_passes_on_the_restart_of_seed_2_and_is_too_slow_on_seed_1():
@@ -564,10 +570,7 @@ def test_the_feet_term_at_3_5_after_the_screen_passes_on_the_restart_of_seed_2_a
     assert round(max(r["per_omega"]["25.0"]["min_progress"] for r in rows)) == 385
     for run, base in (("hc-cvae-feet5then3.5-s1", "hc-cvae-feet5then2.5-s1"),
                       ("hc-cvae-feet5then3.5-s1002", "hc-cvae-feet5then2.5-s1002")):
-        new, old = _curve(d, run), _curve(d, base)
-        assert len(new) == len(old) == 488
-        assert all(_same_logged_values(a, b) for a, b in zip(new[:210], old[:210])), run
-        assert not _same_logged_values(new[210], old[210]), run
+        _parts_at_the_switch(d, run, base)
     after = json.load(open(os.path.join(d, "after-switch", "after_switch.json")))["rows"]
     late = {}
     for r in after:
@@ -611,10 +614,7 @@ def test_the_feet_term_at_3_after_the_screen_passes_on_seeds_1_and_2_and_fails_o
     assert slopes == (0.37, 0.75) and not any(r["tracking"]["monotonic"] for r in rows)
     assert sum(r["walks"] for r in rows) == 3
     for s_ in ("1", "1002", "1003"):
-        new, old = _curve(d, f"hc-cvae-feet5then3-s{s_}"), _curve(d, f"hc-cvae-feet5then2.5-s{s_}")
-        assert len(new) == len(old) == 488
-        assert all(_same_logged_values(a, b) for a, b in zip(new[:210], old[:210])), s_
-        assert not _same_logged_values(new[210], old[210]), s_
+        _parts_at_the_switch(d, f"hc-cvae-feet5then3-s{s_}", f"hc-cvae-feet5then2.5-s{s_}")
 
 
 def test_seed_1003_fails_in_both_arms_light_after_the_screen_as_predicted():
