@@ -594,13 +594,19 @@ def test_the_feet_term_at_3_5_after_the_screen_passes_on_the_restart_of_seed_2_a
 def test_the_feet_term_at_3_after_the_screen_passes_on_seeds_1_and_2_and_fails_on_seed_3():
     """research/halfcheetah/seeds/README.md, 3 after the screen: seed 1 chooses 1.475M and restart 1002 1.999M, both
     pass held-out with the quoted worst cases, every held-out episode within 2 % of the cycle; restart 1003 (off the
-    cycle at 0.86M) fails, 0 of 6, slopes 0.37-0.75, none monotonic; the arm is 2 of 3. Each went on from the 2.5
-    arm's 0.86M checkpoint of its seed: its log is that run's through update 210 and parts from it at 211."""
+    cycle at 0.86M) fails, 0 of 6, slopes 0.37-0.75, none monotonic, and restart 1004 fails; the arm is 2 of 4.
+    Each of seeds 1-3 went on from the 2.5 arm's 0.86M checkpoint of its seed: its log is that run's through update
+    210 and parts from it at 211."""
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     readme = open(os.path.join(d, "README.md")).read()
     arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["phase-lock-5-feet-then-3"]
-    assert arm["runs"] == ["hc-cvae-feet5then3-s1", "hc-cvae-feet5then3-s1002", "hc-cvae-feet5then3-s1003"]
-    assert (arm["passes_heldout"], arm["of"]) == (2, 3)
+    assert arm["runs"] == ["hc-cvae-feet5then3-s1", "hc-cvae-feet5then3-s1002", "hc-cvae-feet5then3-s1003",
+                           "hc-cvae-feet5then3-s1004"]
+    assert (arm["passes_heldout"], arm["of"]) == (2, 4)
+    sel = json.load(open(os.path.join(d, "hc-cvae-feet5then3-s1004", "selection.json")))
+    assert sel["chosen"] is None and not sel["passes_heldout"]
+    on = json.load(open(os.path.join(d, "slips.json")))["runs"]["hc-cvae-feet5then3-s1004"]
+    assert [(on[w]["on_cycle"], on[w]["episodes"]) for w in ("17.5", "20")] == [(0, 16), (0, 16)]
     for run, chosen, row in (("hc-cvae-feet5then3-s1", "1.475M", "| seed 1, feet term 5 up to the screen, 3 after"),
                              ("hc-cvae-feet5then3-s1002", "1.999M",
                               "| seed 2 (restart 1002), feet term 5 up to the screen, 3 after")):
@@ -798,9 +804,9 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # and the feet term at 2.5 after 0.86M: seeds 1 (predicted to pass), as predicted, and 1002 (the same), against it
     # and seed 1003 of both (predicted to fail), as predicted
     # and the feet term at 3.5 and 3 after 0.86M: seeds 1 and 1002 (predicted to pass), three of four as predicted;
-    # restarts 1003 (both) and 1004 (3.5; predicted to fail): 1003 at 3.5 passes, the screen's first miss off the cycle
-    assert got["0.860M"] == {"on_pass": 10, "on_fail": 8, "off_pass": 1, "off_fail": 19}
-    assert got["0.491M"] == {"on_pass": 5, "on_fail": 6, "off_pass": 6, "off_fail": 21}
+    # restarts 1003 and 1004 (both; predicted to fail): 1003 at 3.5 passes, the screen's first miss off the cycle
+    assert got["0.860M"] == {"on_pass": 10, "on_fail": 8, "off_pass": 1, "off_fail": 20}
+    assert got["0.491M"] == {"on_pass": 5, "on_fail": 6, "off_pass": 6, "off_fail": 22}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     assert late["hc-cvae-feet5then3.5-s1003"] == (False, True) and late["hc-cvae-feet5then3.5-s1004"] == (False, False)
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
