@@ -33,8 +33,6 @@ def run_script(name: str, *args, cwd=None) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(argv, code, out.getvalue(), err.getvalue())
 
 
-
-
 def train_split_and_resumed(tmp_path, args: list, steps: int) -> tuple[dict, list[dict]]:
     """``train_learned.py ARGS`` for ``steps`` in one go and in two halves (the second with ``--resume``): asserts
     both end with the same weights and the same progress.csv but for its timing columns; returns the run's

@@ -410,10 +410,6 @@ def test_with_beta_3_the_halfcheetah_gait_locks_to_a_third_of_the_clock_above_15
         assert abs(off[w]["off_observed_median"] / (off[w]["cycle"] / 3) - 1) < 0.02, w
 
 
-def end_beta3(order: dict) -> int:
-    return round(order["hc-cvae-beta3-s1"]["windows"][-1]["progress"])
-
-
 def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly_to_walk():
     """research/halfcheetah/seeds/README.md: beta 3 on seed 1 fails (0 of 6), yet 5 of its 6 candidates step at the
     cycle monotonically (slopes 0.99-1.00, the sixth 0.92) and 83 of its 84 episodes are on the cycle; each
@@ -436,7 +432,8 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     end = {n: round(r["windows"][-1]["progress"]) for n, r in order.items() if n != "hc-cvae-beta3-s1"}
     # at the end the slowest but five: later runs with the phase-lock term from the first update; every other run
     # at 674-1,987
-    slower = sorted(n for n, v in end.items() if v < end_beta3(order))
+    beta3_end = round(order["hc-cvae-beta3-s1"]["windows"][-1]["progress"])
+    slower = sorted(n for n, v in end.items() if v < beta3_end)
     assert sorted(end[n] for n in slower) == [432, 482, 494, 498, 528]
     assert all(n.startswith(("hc-cvae-feet5", "hc-cvae-lock5-")) for n in slower)
     assert (min(v for n, v in end.items() if n not in slower), max(end.values())) == (674, 1987)
