@@ -9,6 +9,12 @@ about half of those on it did.  So the screen saves the compute of runs that wou
 make a run on the cycle pass.  A
 screened attempt costs the steps to its screen; ``restarts`` bounds how many are spent.
 
+Where the run pays the phase-lock term with a switch at or after the screen (``--phase-lock-until``), the last
+attempt may go on with another coefficient after the switch where its screen finds it off the cycle
+(``then_off``, ``--phase-lock-then-off``): the screen then chooses the coefficient as well as the seed.  That is a
+resume at the screen's checkpoint that changes only what is paid from there on, so the attempt is the run that
+coefficient trains from the start (recorded in its ``config_changes``).
+
 Layout: ``OUT/screen.json`` records every attempt; attempt k trains seed ``seed + SEED_STEP * k`` into
 ``OUT/seed<seed>`` (so no attempt replaces another), its screen's episodes in ``OUT/seed<seed>/screen.csv``.
 """
@@ -70,10 +76,30 @@ def _summary(recs: list[dict]) -> dict:
                                 "progress_return": round(float(r["progress_return"]), 1)} for r in recs}
 
 
-def _load_record(out: str, cfg: TrainConfig, restarts: int, resume: bool) -> dict:
+def off_cycle_config(cfg: TrainConfig, then_off: float | None) -> TrainConfig:
+    """The config the last attempt goes on with where its screen finds it off the cycle: ``cfg`` with
+    ``then_off`` as the phase-lock coefficient after the switch (``cfg`` itself where ``then_off`` is None).  A
+    one-line error, before any compute, where ``cfg`` has no switch or the switch comes before the screen (the
+    change would have paid a rollout before it another coefficient)."""
+    from learned.trainer import phase_lock_change
+
+    if then_off is None:
+        return cfg
+    lock = cfg.phase_lock
+    if lock is None or lock.until >= 1.0:
+        raise CpgbenchError("--phase-lock-then-off goes with --phase-lock COEF --phase-lock-until FRACTION below 1")
+    if not (math.isfinite(then_off) and then_off >= 0.0):
+        raise CpgbenchError(f"--phase-lock-then-off must be >= 0, got {then_off}")
+    off = replace(cfg, phase_lock=replace(lock, then=float(then_off)))
+    phase_lock_change(cfg, off, screen_steps(cfg))  # refused where the switch comes before the screen
+    return off
+
+
+def _load_record(out: str, cfg: TrainConfig, restarts: int, resume: bool, then_off: float | None) -> dict:
     path = os.path.join(out, RECORD)
     fresh = {"seed": cfg.seed, "restarts": restarts, "screen_steps": screen_steps(cfg),
-             "omegas": list(screen_omegas(cfg)), "on_cycle_within": ON_CYCLE, "attempts": [], "chosen": None}
+             "omegas": list(screen_omegas(cfg)), "on_cycle_within": ON_CYCLE, "then_off": then_off, "attempts": [],
+             "chosen": None}
     if not resume:
         return fresh
     if not os.path.exists(path):
@@ -82,6 +108,9 @@ def _load_record(out: str, cfg: TrainConfig, restarts: int, resume: bool) -> dic
     if rec.get("seed") != cfg.seed or rec.get("screen_steps") != fresh["screen_steps"]:
         raise CpgbenchError(f"{path} records seed {rec.get('seed')} screened at {rec.get('screen_steps')} steps; "
                             f"this command asks for seed {cfg.seed} at {fresh['screen_steps']}")
+    if rec.get("then_off") != then_off:
+        raise CpgbenchError(f"{path} records --phase-lock-then-off {rec.get('then_off')}; this command asks for "
+                            f"{then_off}")
     if len(rec.get("attempts", [])) > restarts + 1:
         raise CpgbenchError(f"{path} records {len(rec['attempts'])} attempts; --restarts {restarts} allows "
                             f"{restarts + 1}")
@@ -90,9 +119,10 @@ def _load_record(out: str, cfg: TrainConfig, restarts: int, resume: bool) -> dic
 
 
 def train_screened(cfg: TrainConfig, out: str, restarts: int = 1, resume: bool = False, keep_every: int = 0,
-                   progress: bool = True, executor=None, say=print) -> dict:
+                   progress: bool = True, executor=None, say=print, then_off: float | None = None) -> dict:
     """Train ``cfg`` under the early screen into ``out`` (module docstring); returns the screen record, whose
-    ``chosen`` names the attempt trained to the end (the last attempt goes on whatever its screen says)."""
+    ``chosen`` names the attempt trained to the end (the last attempt goes on whatever its screen says, with the
+    phase-lock coefficient ``then_off`` after the switch where it is off the cycle and ``then_off`` is given)."""
     from learned.trainer import check_fresh_out, train
 
     if restarts < 0:
@@ -101,8 +131,9 @@ def train_screened(cfg: TrainConfig, out: str, restarts: int = 1, resume: bool =
     if stop >= cfg.timesteps:
         raise CpgbenchError(f"the screen's checkpoint ({stop} steps) is not before the end of the budget "
                             f"({cfg.timesteps}): a screen needs a longer run or more frequent checkpoints")
+    off_cfg = off_cycle_config(cfg, then_off)
     check_fresh_out(out, resume)
-    rec = _load_record(out, cfg, restarts, resume)
+    rec = _load_record(out, cfg, restarts, resume, then_off)
     os.makedirs(out, exist_ok=True)
     for k in range(restarts + 1):
         seed = attempt_seed(cfg.seed, k)
@@ -122,12 +153,17 @@ def train_screened(cfg: TrainConfig, out: str, restarts: int = 1, resume: bool =
             atomic_write_json(os.path.join(out, RECORD), rec)
             seen = ", ".join(f"{r['observed_omega']:.1f} at omega {r['omega']:g} (cycle {r['cycle_omega']:.1f})"
                              for r in recs)
+            then = ("" if ok or not last or then_off is None
+                    else f"; going on at phase-lock coefficient {then_off:g} after the switch")
             say(f"screen of seed {seed} at {stop:,} steps: {'on' if ok else 'off'} the cycle ({seen} rad/s)"
-                + ("" if ok or last else f"; starting over with seed {attempt_seed(cfg.seed, k + 1)}"))
+                + ("" if ok or last else f"; starting over with seed {attempt_seed(cfg.seed, k + 1)}") + then)
         if att["on_cycle"] or last:
+            go = cfg if att["on_cycle"] else off_cfg
             rec["chosen"] = att["run"]
+            if go.phase_lock is not None:
+                att["phase_lock_then"] = go.phase_lock.then
             atomic_write_json(os.path.join(out, RECORD), rec)
-            train(replace(cfg, seed=seed), run_dir, resume=True, progress=progress, keep_every=keep_every)
+            train(replace(go, seed=seed), run_dir, resume=True, progress=progress, keep_every=keep_every)
             rec["total_steps"] = stop * k + cfg.timesteps
             atomic_write_json(os.path.join(out, RECORD), rec)
             return rec

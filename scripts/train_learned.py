@@ -128,6 +128,9 @@ def _add_run_flags(ap: argparse.ArgumentParser, d) -> None:
                     help="the early screen (learned/screen.py): stop each seed at the checkpoint at 43 %% of the "
                          "run, go on only if its gait steps at the cycle at the top of p(omega), else start over "
                          "with seed + 1000; attempts in OUT/seed<k>, the record in OUT/screen.json")
+    ap.add_argument("--phase-lock-then-off", type=float, default=None, metavar="COEF",
+                    help="with --screen and --phase-lock-until: the coefficient after the switch for the last "
+                         "attempt where its screen finds it off the cycle (default: --phase-lock-then's)")
     ap.add_argument("--restarts", type=int, default=1, metavar="N",
                     help="with --screen: seeds started over at most (the last one goes on whatever its screen)")
     ap.add_argument("--resume", action="store_true",
@@ -159,6 +162,8 @@ def config_from_args(a: argparse.Namespace):
             raise CpgbenchError(f"--phase-lock-{name} goes with --phase-lock COEF")
     if a.phase_lock_then is not None and a.phase_lock_until in (None, 1.0):
         raise CpgbenchError("--phase-lock-then goes with --phase-lock-until FRACTION below 1 (at 1 it is never paid)")
+    if a.phase_lock_then_off is not None and not a.screen:
+        raise CpgbenchError("--phase-lock-then-off goes with --screen (the screen chooses it)")
     # an extension's settings besides its coefficient
     settings = {"phase_lock": {k: v for k, v in lock.items() if v is not None}}
     for name, kind in EXTENSION_CONFIGS.items():  # --clock-decode, --mirror, --phase-lock COEF: 0 = off
@@ -223,7 +228,8 @@ def _train_screened(a: argparse.Namespace, cfg, out: str) -> None:
     print(header(cfg, a.recipe, out, a.resume), flush=True)
     print(f"early screen at {screen_steps(cfg):,} steps, at omega "
           f"{' and '.join(f'{w:g}' for w in screen_omegas(cfg))}, up to {a.restarts} restart(s)", flush=True)
-    rec = train_screened(cfg, out, restarts=a.restarts, resume=a.resume, keep_every=a.keep_every)
+    rec = train_screened(cfg, out, restarts=a.restarts, resume=a.resume, keep_every=a.keep_every,
+                         then_off=a.phase_lock_then_off)
     run_dir = os.path.join(out, rec["chosen"])
     print(f"done: {rec['total_steps']:,} steps in all; {len(rec['attempts'])} attempt(s), trained to the end: "
           f"{run_dir}\nnext: python scripts/select_checkpoint.py --run {run_dir}")

@@ -10,6 +10,7 @@ import torch
 from cpgbench.errors import CpgbenchError
 from learned import screen
 from learned.config import TrainConfig, table_defaults
+from learned.extensions import PhaseLockConfig
 from learned.trainer import train
 from tests.clirun import run_script
 from tests.test_faults import one_error_line
@@ -38,12 +39,15 @@ def test_an_episode_is_on_the_cycle_within_ten_percent_and_the_screen_needs_ever
         screen.on_cycle([])
 
 
-def _fake(monkeypatch, verdicts):
-    """train() writes a placeholder checkpoint and logs its calls; the screen answers ``verdicts`` in turn."""
+def _fake(monkeypatch, verdicts, thens=None):
+    """train() writes a placeholder checkpoint and logs its calls (and into ``thens`` each call's phase-lock
+    coefficient after the switch); the screen answers ``verdicts`` in turn."""
     calls, answers = [], list(verdicts)
 
     def fake_train(cfg, out, resume=False, progress=True, keep_every=0, stop_at=0):
         calls.append((cfg.seed, os.path.basename(out), resume, stop_at))
+        if thens is not None:
+            thens.append(cfg.phase_lock.then)
         os.makedirs(out, exist_ok=True)
         open(os.path.join(out, "checkpoint.pt"), "w").close()
         return {}
@@ -88,11 +92,52 @@ def test_the_last_attempt_goes_on_whatever_its_screen_and_a_resume_does_not_scre
         screen.train_screened(cfg, str(tmp_path / "none"), resume=True, say=lambda s: None)
 
 
+def _switched(until=0.43, then=3.0, seed=0):
+    """TINY with the feet term at 5 switched to ``then`` at ``until`` (the screen's checkpoint: 256 of 512 steps)."""
+    lock = PhaseLockConfig(coef=5.0, signal="feet", until=until, then=then)
+    return TrainConfig(**TINY, env_id="HalfCheetahBulletEnv-v0", variant="cvae", recipe="clock", warmup_start=0.0,
+                       warmup_end=0.0, timesteps=4 * 128, seed=seed, phase_lock=lock)
+
+
+def test_the_last_attempt_off_the_cycle_goes_on_at_the_off_coefficient_and_one_on_it_at_the_planned_one(
+        monkeypatch, tmp_path):
+    thens = []
+    calls = _fake(monkeypatch, [False, False], thens)
+    rec = screen.train_screened(_switched(), str(tmp_path / "off"), restarts=1, then_off=3.5, say=lambda s: None)
+    assert [c[1:] for c in calls] == [("seed0", False, 256), ("seed1000", False, 256), ("seed1000", True, 0)]
+    assert thens == [3.0, 3.0, 3.5] and rec["then_off"] == 3.5
+    assert rec["attempts"][-1]["phase_lock_then"] == 3.5 and "phase_lock_then" not in rec["attempts"][0]
+    thens.clear()
+    screen.train_screened(_switched(), str(tmp_path / "off"), restarts=1, then_off=3.5, resume=True,
+                          say=lambda s: None)
+    assert thens == [3.5]  # a resume goes on at the coefficient the screen chose, without screening again
+    with pytest.raises(CpgbenchError, match="records --phase-lock-then-off 3.5"):
+        screen.train_screened(_switched(), str(tmp_path / "off"), restarts=1, resume=True, say=lambda s: None)
+    thens.clear()
+    _fake(monkeypatch, [False, True], thens)
+    rec = screen.train_screened(_switched(), str(tmp_path / "on"), restarts=1, then_off=3.5, say=lambda s: None)
+    assert thens == [3.0, 3.0, 3.0] and rec["attempts"][-1]["phase_lock_then"] == 3.0
+
+
+def test_an_off_coefficient_that_would_repay_rollouts_before_the_screen_is_refused_before_any_training(
+        monkeypatch, tmp_path):
+    calls = _fake(monkeypatch, [False])
+    for cfg, message in ((_switched(until=0.2), "rollout at 128 steps"),
+                         (TrainConfig(**TINY, timesteps=4 * 128), "goes with --phase-lock COEF --phase-lock-until"),
+                         (_switched(), "must be >= 0")):
+        with pytest.raises(CpgbenchError, match=message):
+            screen.train_screened(cfg, str(tmp_path / "x"), restarts=0, then_off=-1.0 if message == "must be >= 0"
+                                  else 3.5, say=lambda s: None)
+    assert calls == [] and not os.path.exists(tmp_path / "x")
+
+
 @pytest.mark.parametrize("args, message", [
     (["--screen", "--train-seeds", "1", "2"], "leave out --train-seeds"),
     (["--screen", "--variant", "mlp"], "the mlp variant has none"),
     (["--screen", "--restarts", "-1", "--timesteps", "4096"], "--restarts must be >= 0"),
     (["--screen", "--timesteps", "4096", "--checkpoint-every", "1"], "is not before the end of the budget"),
+    (["--phase-lock-then-off", "3.5"], "goes with --screen"),
+    (["--screen", "--timesteps", "100000", "--phase-lock-then-off", "3.5"], "goes with --phase-lock COEF"),
 ])
 def test_screen_options_that_cannot_run_are_one_line_errors(tmp_path, args, message):
     assert message in one_error_line(run_script("train_learned", *args, "--out", tmp_path / "x"))
@@ -112,3 +157,25 @@ def test_a_screened_attempt_trained_on_is_the_run_its_seed_trains_unscreened(tmp
     assert a["timesteps"] == b["timesteps"] == 512
     for k in a["model"]:
         torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
+
+
+@pytest.mark.slow
+def test_an_attempt_off_the_cycle_at_the_off_coefficient_is_the_run_that_coefficient_trains_from_the_start(
+        monkeypatch, tmp_path):
+    """The screen says off (forced: a tiny run's gait is whatever it is); the attempt goes on at --phase-lock-then-off
+    and ends with the weights of the run trained with that coefficient after the switch from the start."""
+    from learned.checkpoint import load_checkpoint
+
+    train(_switched(then=3.5, seed=2), str(tmp_path / "plain"), progress=False)
+    monkeypatch.setattr(screen, "screen_checkpoint", lambda path, omegas, steps=1000, executor=None: (False, [
+        {"omega": w, "seed": 0, "observed_omega": 1.0, "cycle_omega": 2.0, "progress_return": 0.0} for w in omegas]))
+    rec = screen.train_screened(_switched(seed=2), str(tmp_path / "screened"), restarts=0, then_off=3.5,
+                                progress=False, say=lambda s: None)
+    assert rec["chosen"] == "seed2" and rec["attempts"][0]["phase_lock_then"] == 3.5
+    a = load_checkpoint(str(tmp_path / "plain" / "checkpoint.pt"))
+    b = load_checkpoint(str(tmp_path / "screened" / "seed2" / "checkpoint.pt"))
+    for k in a["model"]:
+        torch.testing.assert_close(a["model"][k], b["model"][k], rtol=0, atol=0)
+    assert b["config_obj"] == a["config_obj"]
+    assert b["config_changes"] == [{"timesteps": 256, "field": "phase_lock", "from": {"until": 0.43, "then": 3.0},
+                                    "to": {"until": 0.43, "then": 3.5}}]
