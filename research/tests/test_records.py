@@ -437,8 +437,9 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     assert sorted(end[n] for n in slower) == [432, 482, 494, 498, 528]
     assert all(n.startswith(("hc-cvae-feet5", "hc-cvae-lock5-")) for n in slower)
     assert (min(v for n, v in end.items() if n not in slower), max(end.values())) == (674, 1987)
-    for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower
-        before = [n for n in order if n not in top_first]
+    for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower,
+        # and (at 0.5-0.7M) restart 1005 of the feet term at 3 after the screen
+        before = [n for n in order if n not in top_first + (("hc-cvae-feet5then3-s1005",) if k == 1 else ())]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
         assert all(order[n]["windows"][k]["progress"] < order["hc-cvae-beta3-s1"]["windows"][k]["progress"]
                    for n in top_first)
@@ -591,15 +592,16 @@ def test_the_feet_term_at_3_5_after_the_screen_passes_on_the_restart_of_seed_2_a
 def test_the_feet_term_at_3_after_the_screen_passes_on_seeds_1_and_2_and_fails_on_seed_3():
     """research/halfcheetah/seeds/README.md, 3 after the screen: seed 1 chooses 1.475M and restart 1002 1.999M, both
     pass held-out with the quoted worst cases, every held-out episode within 2 % of the cycle; restart 1003 (off the
-    cycle at 0.86M) fails, 0 of 6, slopes 0.37-0.75, none monotonic, and restart 1004 fails; the arm is 2 of 4.
+    cycle at 0.86M) fails, 0 of 6, slopes 0.37-0.75, none monotonic, and restart 1004 fails; with restarts 1005 and
+    1006 (below) the arm is 3 of 6.
     Each of seeds 1-3 went on from the 2.5 arm's 0.86M checkpoint of its seed: its log is that run's through update
     210 and parts from it at 211."""
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     readme = open(os.path.join(d, "README.md")).read()
     arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["phase-lock-5-feet-then-3"]
     assert arm["runs"] == ["hc-cvae-feet5then3-s1", "hc-cvae-feet5then3-s1002", "hc-cvae-feet5then3-s1003",
-                           "hc-cvae-feet5then3-s1004"]
-    assert (arm["passes_heldout"], arm["of"]) == (2, 4)
+                           "hc-cvae-feet5then3-s1004", "hc-cvae-feet5then3-s1005", "hc-cvae-feet5then3-s1006"]
+    assert (arm["passes_heldout"], arm["of"]) == (3, 6)
     sel = json.load(open(os.path.join(d, "hc-cvae-feet5then3-s1004", "selection.json")))
     assert sel["chosen"] is None and not sel["passes_heldout"]
     on = json.load(open(os.path.join(d, "slips.json")))["runs"]["hc-cvae-feet5then3-s1004"]
@@ -802,10 +804,12 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # and seed 1003 of both (predicted to fail), as predicted
     # and the feet term at 3.5 and 3 after 0.86M: seeds 1 and 1002 (predicted to pass), three of four as predicted;
     # restarts 1003 and 1004 (both; predicted to fail): 1003 at 3.5 passes, the screen's first miss off the cycle
-    assert got["0.860M"] == {"on_pass": 10, "on_fail": 8, "off_pass": 1, "off_fail": 20}
-    assert got["0.491M"] == {"on_pass": 5, "on_fail": 6, "off_pass": 6, "off_fail": 22}
+    # and the feet term at 3 after 0.86M, restarts 1005 and 1006 (predicted to pass): 1006 as predicted, 1005 against it
+    assert got["0.860M"] == {"on_pass": 11, "on_fail": 9, "off_pass": 1, "off_fail": 20}
+    assert got["0.491M"] == {"on_pass": 6, "on_fail": 7, "off_pass": 6, "off_fail": 22}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     assert late["hc-cvae-feet5then3.5-s1003"] == (False, True) and late["hc-cvae-feet5then3.5-s1004"] == (False, False)
+    assert late["hc-cvae-feet5then3-s1006"] == (True, True) and late["hc-cvae-feet5then3-s1005"] == (True, False)
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
@@ -821,7 +825,8 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # curriculum's seeds 3-5, the phase-lock term's seeds 2-3 (at coefficients 1 and 5), its seed 1 at 5 from the
     # first update, its seeds 1-3 there with the policy told the omega and at 20, seeds 2-3 on the feet and their
     # restart 1003, all off the cycle, seed 4 of the feet term at 3.5 after it, off the cycle, and the feet's
-    # restart 1002, on it (its continuation is judged under another name)
+    # restart 1002, on it (its continuation is judged under another name), and seeds 5 and 6 of the feet term at 3
+    # after it, off the cycle
     assert {r: v for r, v in late.items() if v[1] is None} == {"hc-cvae-feet5-early-s1002": (True, None)} | {
         r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3", "hc-cvae-mid-s3",
                                    "hc-cvae-mid-s4", "hc-cvae-mid-s5", "hc-cvae-lock-s2", "hc-cvae-lock-s3",
@@ -830,7 +835,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
                                    "hc-cvae-lock20-early-s1", "hc-cvae-lock20-early-s2",
                                    "hc-cvae-lock20-early-s3", "hc-cvae-lock5-top-s1",
                                    "hc-cvae-feet5-early-s2", "hc-cvae-feet5-early-s3", "hc-cvae-feet5-early-s1003",
-                                   "hc-cvae-feet5then3.5-s4")}
+                                   "hc-cvae-feet5then3.5-s4", "hc-cvae-feet5then3-s5", "hc-cvae-feet5then3-s6")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
@@ -840,6 +845,8 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert round(ec.fisher_exact(6, 6, 0, 15), 4) == 0.0031 and round(ec.fisher_exact(3, 5, 3, 16), 2) == 0.32
     assert round(ec.fisher_exact(7, 7, 0, 15), 4) == 0.0022 and round(ec.fisher_exact(4, 5, 3, 17), 2) == 0.16
     assert round(ec.fisher_exact(7, 7, 0, 17), 4) == 0.0013 and round(ec.fisher_exact(4, 5, 3, 19), 2) == 0.15
+    assert round(ec.fisher_exact(10, 8, 1, 20), 4) == 0.0008 and round(ec.fisher_exact(5, 6, 6, 22), 2) == 0.23
+    assert round(ec.fisher_exact(11, 9, 1, 20), 4) == 0.0005 and round(ec.fisher_exact(6, 7, 6, 22), 2) == 0.15
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
@@ -945,7 +952,7 @@ def test_the_pooled_halfcheetah_rate_and_its_two_try_arithmetic_are_the_stored_v
                and not r["on_top_cycle"] and r["run"].startswith("hc-cvae-") and not r["run"].startswith("hc-cvae-2v-")
                and digest(r["run"]) not in judged]
     assert "hc-cvae-feet5-early-s1003" not in stopped  # it went on, judged as hc-cvae-feet5then*-s1003
-    words = {17: "seventeen", 18: "eighteen"}
+    words = {17: "seventeen", 18: "eighteen", 19: "nineteen", 20: "twenty"}
     n = trained + len(stopped)
     p, q = passed / trained, passed / n
     two_p, two_q = 1 - (1 - p) ** 2, 1 - (1 - q) ** 2
@@ -958,3 +965,41 @@ def test_the_pooled_halfcheetah_rate_and_its_two_try_arithmetic_are_the_stored_v
                    .replace("%", " %"),
                    f"three of three about 1 time in {round(1 / two_p ** 3)} (1 in {round(1 / two_q ** 3)})"):
         assert quoted in text, quoted
+
+
+def test_the_screen_choosing_the_coefficient_is_4_of_6_seeds_and_1_of_2_on_the_seeds_that_test_it():
+    """research/halfcheetah/seeds/README.md, the screen chooses the coefficient: each run of the rule's arm went on
+    at 3 where its 0.86M check was on the cycle and at 3.5 where it was off (restarts 1003 and 1004, the last
+    attempts); seeds 5 and 6 are off the cycle at their screens and their restarts 1005 and 1006 on it; restart 1006
+    passes with the quoted worst cases, every held-out episode within 2 % of the cycle, and 1005 fails (0 of 6,
+    slopes 0.26-0.78, none monotonic, worst case 24-511, one above the walk bar), leaving the cycle at 1.11M; the
+    rule is 4 of 6."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    readme = open(os.path.join(d, "README.md")).read()
+    arm = json.load(open(os.path.join(d, "screen-chooses", "summary.json")))["arms"]["screen-chooses-3-on-3.5-off"]
+    assert (arm["passes_heldout"], arm["of"]) == (4, 6)
+    early = {(r["run"], r["at"]): r["on_top_cycle"]
+             for r in json.load(open(os.path.join(d, "early-check", "early_check.json")))["rows"]}
+    for run in arm["runs"]:
+        then = {c["phase_lock"]["then"] for c in json.load(open(os.path.join(d, run, "selection.json")))
+                ["configs"].values()}
+        assert then == {3.0 if early[(run, "0.860M")] else 3.5}, run
+    assert not early[("hc-cvae-feet5then3-s5", "0.860M")] and not early[("hc-cvae-feet5then3-s6", "0.860M")]
+    sel = json.load(open(os.path.join(d, "hc-cvae-feet5then3-s1006", "selection.json")))
+    assert sel["chosen"] == "hc-cvae-feet5then3-s1006-1.999M" and sel["passes_heldout"]
+    assert all(c["seed"] == 1006 for c in sel["configs"].values())
+    rows = json.load(open(os.path.join(d, "hc-cvae-feet5then3-s1006", "check.json")))["runs"]
+    assert sum(r["passes"] for r in rows if r["label"].endswith("-r2")) == 4
+    _assert_walks_as_quoted(d, "hc-cvae-feet5then3-s1006",
+                            "| seed 6 (restart 1006), feet term 5 up to the screen, 3 after | 1.999M | ", readme)
+    with open(os.path.join(d, "hc-cvae-feet5then3-s1006", "eval_hc-cvae-feet5then3-s1006-1.999M-ho.csv")) as f:
+        assert all(abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) < 0.02 for r in csv.DictReader(f))
+    rows, slopes = _one_failed_hc_run("phase-lock-5-feet-then-3", "hc-cvae-feet5then3-s1005")
+    assert slopes == (0.26, 0.78) and not any(r["tracking"]["monotonic"] for r in rows)
+    worst = [min(v["min_progress"] for w, v in r["per_omega"].items() if float(w) in (10, 15, 20, 25)) for r in rows]
+    assert (round(min(worst)), round(max(worst))) == (24, 511) and sum(r["walks"] for r in rows) == 1
+    after = {}
+    for r in json.load(open(os.path.join(d, "after-switch", "after_switch.json")))["rows"]:
+        after.setdefault(r["run"], []).append((r["at"], r["on_top_cycle"]))
+    assert [on for _, on in sorted(after["hc-cvae-feet5then3-s1005"])] == [True, False, False, False]
+    assert [on for _, on in sorted(after["hc-cvae-feet5then3-s1006"])] == [True, True, False, True]
