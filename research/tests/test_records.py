@@ -431,15 +431,16 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     top_first = ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")
     end = {n: round(r["windows"][-1]["progress"]) for n, r in order.items() if n != "hc-cvae-beta3-s1"}
     # at the end the slowest but five: later runs with the phase-lock term from the first update; every other run
-    # at 674-1,987
+    # at 626-1,987
     beta3_end = round(order["hc-cvae-beta3-s1"]["windows"][-1]["progress"])
     slower = sorted(n for n, v in end.items() if v < beta3_end)
     assert sorted(end[n] for n in slower) == [432, 482, 494, 498, 528]
     assert all(n.startswith(("hc-cvae-feet5", "hc-cvae-lock5-")) for n in slower)
-    assert (min(v for n, v in end.items() if n not in slower), max(end.values())) == (674, 1987)
+    assert (min(v for n, v in end.items() if n not in slower), max(end.values())) == (626, 1987)
     for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower,
-        # and (at 0.5-0.7M) restart 1005 of the feet term at 3 after the screen
-        before = [n for n in order if n not in top_first + (("hc-cvae-feet5then3-s1005",) if k == 1 else ())]
+        # and (at 0.5-0.7M) restart 1005 of the feet term at 3 and 3.5 after the screen
+        early = ("hc-cvae-feet5then3-s1005", "hc-cvae-feet5then3.5-s1005") if k == 1 else ()  # one run to 0.86M
+        before = [n for n in order if n not in top_first + early]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
         assert all(order[n]["windows"][k]["progress"] < order["hc-cvae-beta3-s1"]["windows"][k]["progress"]
                    for n in top_first)
@@ -561,7 +562,7 @@ def test_the_feet_term_at_3_5_after_the_screen_passes_on_the_restart_of_seed_2_a
     with open(os.path.join(d, "hc-cvae-feet5then3.5-s1003", "eval_hc-cvae-feet5then3.5-s1003-1.966M-ho.csv")) as f:
         assert all(abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) < 0.02 for r in csv.DictReader(f))
     arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["phase-lock-5-feet-then-3.5"]
-    assert (arm["passes_heldout"], arm["of"]) == (2, 4)
+    assert (arm["passes_heldout"], arm["of"]) == (4, 6)  # with restarts 1005 and 1006 (below)
     rows, slopes = _one_failed_hc_run("phase-lock-5-feet-then-3.5", "hc-cvae-feet5then3.5-s1")
     assert slopes == (0.52, 1.01) and sum(r["tracking"]["monotonic"] for r in rows) == 4
     assert not any(r["walks"] for r in rows)
@@ -805,11 +806,13 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # and the feet term at 3.5 and 3 after 0.86M: seeds 1 and 1002 (predicted to pass), three of four as predicted;
     # restarts 1003 and 1004 (both; predicted to fail): 1003 at 3.5 passes, the screen's first miss off the cycle
     # and the feet term at 3 after 0.86M, restarts 1005 and 1006 (predicted to pass): 1006 as predicted, 1005 against it
-    assert got["0.860M"] == {"on_pass": 11, "on_fail": 9, "off_pass": 1, "off_fail": 20}
-    assert got["0.491M"] == {"on_pass": 6, "on_fail": 7, "off_pass": 6, "off_fail": 22}
+    # and the same two restarts at 3.5 (predicted to pass), as predicted
+    assert got["0.860M"] == {"on_pass": 13, "on_fail": 9, "off_pass": 1, "off_fail": 20}
+    assert got["0.491M"] == {"on_pass": 8, "on_fail": 7, "off_pass": 6, "off_fail": 22}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     assert late["hc-cvae-feet5then3.5-s1003"] == (False, True) and late["hc-cvae-feet5then3.5-s1004"] == (False, False)
     assert late["hc-cvae-feet5then3-s1006"] == (True, True) and late["hc-cvae-feet5then3-s1005"] == (True, False)
+    assert late["hc-cvae-feet5then3.5-s1005"] == late["hc-cvae-feet5then3.5-s1006"] == (True, True)
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
@@ -847,6 +850,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert round(ec.fisher_exact(7, 7, 0, 17), 4) == 0.0013 and round(ec.fisher_exact(4, 5, 3, 19), 2) == 0.15
     assert round(ec.fisher_exact(10, 8, 1, 20), 4) == 0.0008 and round(ec.fisher_exact(5, 6, 6, 22), 2) == 0.23
     assert round(ec.fisher_exact(11, 9, 1, 20), 4) == 0.0005 and round(ec.fisher_exact(6, 7, 6, 22), 2) == 0.15
+    assert round(ec.fisher_exact(13, 9, 1, 20), 4) == 0.0002 and round(ec.fisher_exact(8, 7, 6, 22), 2) == 0.05
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
@@ -1003,3 +1007,26 @@ def test_the_screen_choosing_the_coefficient_is_4_of_6_seeds_and_1_of_2_on_the_s
         after.setdefault(r["run"], []).append((r["at"], r["on_top_cycle"]))
     assert [on for _, on in sorted(after["hc-cvae-feet5then3-s1005"])] == [True, False, False, False]
     assert [on for _, on in sorted(after["hc-cvae-feet5then3-s1006"])] == [True, True, False, True]
+
+
+def test_the_feet_term_at_3_5_after_the_screen_passes_both_restarts_of_seeds_5_and_6_and_is_4_of_6():
+    """research/halfcheetah/seeds/README.md, the screen chooses the coefficient: restarts 1005 and 1006 at 3.5
+    choose 1.597M and 1.966M and pass held-out with the quoted worst cases, every held-out episode within 1 % of the
+    cycle; each went on from the same restart's 0.86M checkpoint at 3 (its log is that run's through update 210 and
+    parts at 211); the arm at 3.5 is 4 of 6 seeds."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    readme = open(os.path.join(d, "README.md")).read()
+    arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["phase-lock-5-feet-then-3.5"]
+    assert (arm["passes_heldout"], arm["of"]) == (4, 6)
+    for seed, chosen, both in ((5, "1.597M", 2), (6, "1.966M", 6)):
+        run = f"hc-cvae-feet5then3.5-s100{seed}"
+        sel = json.load(open(os.path.join(d, run, "selection.json")))
+        assert sel["chosen"] == f"{run}-{chosen}" and sel["passes_heldout"], run
+        assert all(c["phase_lock"]["then"] == 3.5 and c["seed"] == 1000 + seed for c in sel["configs"].values())
+        rows = json.load(open(os.path.join(d, run, "check.json")))["runs"]
+        assert sum(r["passes"] for r in rows if r["label"].endswith("-r2")) == both, run
+        _assert_walks_as_quoted(d, run, f"| seed {seed} (restart 100{seed}), feet term 5 up to the screen, 3.5 after "
+                                f"| {chosen} | ", readme)
+        with open(os.path.join(d, run, f"eval_{run}-{chosen}-ho.csv")) as f:
+            assert all(abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) < 0.01 for r in csv.DictReader(f))
+        _parts_at_the_switch(d, run, f"hc-cvae-feet5then3-s100{seed}")
