@@ -91,7 +91,8 @@ def off_cycle_config(cfg: TrainConfig, then_off: float | None) -> TrainConfig:
     if not (math.isfinite(then_off) and then_off >= 0.0):
         raise CpgbenchError(f"--phase-lock-then-off must be >= 0, got {then_off}")
     off = replace(cfg, phase_lock=replace(lock, then=float(then_off)))
-    phase_lock_change(cfg, off, screen_steps(cfg))  # refused where the switch comes before the screen
+    phase_lock_change(cfg, off, screen_steps(cfg))  # the trainer's own check, run now: refused where the switch
+    # comes before the screen (the record it returns is the trainer's to keep, at the resume)
     return off
 
 

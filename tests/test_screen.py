@@ -122,12 +122,12 @@ def test_the_last_attempt_off_the_cycle_goes_on_at_the_off_coefficient_and_one_o
 def test_an_off_coefficient_that_would_repay_rollouts_before_the_screen_is_refused_before_any_training(
         monkeypatch, tmp_path):
     calls = _fake(monkeypatch, [False])
-    for cfg, message in ((_switched(until=0.2), "rollout at 128 steps"),
-                         (TrainConfig(**TINY, timesteps=4 * 128), "goes with --phase-lock COEF --phase-lock-until"),
-                         (_switched(), "must be >= 0")):
+    for cfg, then_off, message in ((_switched(until=0.2), 3.5, "rollout at 128 steps"),
+                                   (TrainConfig(**TINY, timesteps=4 * 128), 3.5,
+                                    "goes with --phase-lock COEF --phase-lock-until"),
+                                   (_switched(), -1.0, "must be >= 0")):
         with pytest.raises(CpgbenchError, match=message):
-            screen.train_screened(cfg, str(tmp_path / "x"), restarts=0, then_off=-1.0 if message == "must be >= 0"
-                                  else 3.5, say=lambda s: None)
+            screen.train_screened(cfg, str(tmp_path / "x"), restarts=0, then_off=then_off, say=lambda s: None)
     assert calls == [] and not os.path.exists(tmp_path / "x")
 
 
