@@ -119,6 +119,29 @@ def _load_record(out: str, cfg: TrainConfig, restarts: int, resume: bool, then_o
     return rec
 
 
+def screened_attempt(out: str, finished: bool = True) -> tuple[str, str]:
+    """The attempt of the screened run in ``out`` that is trained to the end, as ``(folder, name)``: the folder
+    ``OUT/seed<k>`` its ``screen.json`` names ``chosen``, and the name ``<OUT's folder name>-seed<k>`` (so the
+    attempt's candidates are labelled by the run and the seed).  One-line errors where no attempt is chosen yet,
+    or, with ``finished``, where the chosen one is still training."""
+    path = os.path.join(out, RECORD)
+    rec = read_json(path, "{path}: not found", "{path}: not a screen record ({exc})")
+    chosen = rec.get("chosen")
+    if not isinstance(chosen, str) or not chosen:
+        raise CpgbenchError(f"{out} is a screened run with no attempt past its screen yet ({path}): resume it with "
+                            f"train_learned.py --screen --resume")
+    if finished and "total_steps" not in rec:
+        raise CpgbenchError(f"{out}: its attempt {chosen} is still training ({path} has no total_steps): resume it "
+                            f"with train_learned.py --screen --resume, or check its candidates so far with "
+                            f"--candidates-only")
+    return os.path.join(out, chosen), f"{os.path.basename(os.path.normpath(out))}-{chosen}"
+
+
+def is_screened(out: str) -> bool:
+    """Whether ``out`` is a screened run's folder (it holds ``screen.json``)."""
+    return os.path.isfile(os.path.join(out, RECORD))
+
+
 def train_screened(cfg: TrainConfig, out: str, restarts: int = 1, resume: bool = False, keep_every: int = 0,
                    progress: bool = True, executor=None, say=print, then_off: float | None = None) -> dict:
     """Train ``cfg`` under the early screen into ``out`` (module docstring); returns the screen record, whose

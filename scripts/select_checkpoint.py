@@ -58,13 +58,16 @@ def make_parser() -> argparse.ArgumentParser:
 
     ap = CommandParser(description=__doc__, formatter_class=HelpFormatter)
     src = ap.add_mutually_exclusive_group(required=True)
-    src.add_argument("--run", default=None, help="a run folder: the candidates are its last --last kept checkpoints")
+    src.add_argument("--run", default=None, help="a run folder: the candidates are its last --last kept checkpoints "
+                                                 "(a screened run's folder, train_learned.py --screen: those of "
+                                                 "the attempt trained to the end)")
     src.add_argument("--checkpoints", nargs="+", action="extend", metavar="FILE",
                      help="the candidates (any order; sorted by steps)")
     ap.add_argument("--last", type=int, default=DEFAULT_CANDIDATES,
                     help="with --run: how many of the last kept checkpoints are candidates")
     ap.add_argument("--name", default=None, help="the run's name, prefix of each candidate's label "
-                                                 "(default: the folder above checkpoints/)")
+                                                 "(default: the folder above checkpoints/; for a screened run, "
+                                                 "<its folder>-seed<k>)")
     add_episode_flags(ap, default_omegas(), seeds=2)  # --seeds: the selection reset seeds of each stage
     ap.add_argument("--stages", type=int, default=2,
                     help="selection stages of SEEDS reset seeds each: stage k checks, on reset seeds k*SEEDS .. "
@@ -90,6 +93,7 @@ def main(argv: list[str] | None = None) -> None:
     from cpgbench.errors import CpgbenchError
     from cpgbench.io import check_writable_folder, run_lock
     from learned.analysis import Criteria
+    from learned.screen import is_screened, screened_attempt
     from learned.selection import kept_candidates
 
     a = make_parser().parse_args(argv)
@@ -103,7 +107,11 @@ def main(argv: list[str] | None = None) -> None:
         raise CpgbenchError(f"--heldout-first-seed {h_first} overlaps the selection reset seeds 0-{n_sel - 1}")
     crit = Criteria(min_progress=a.min_progress, min_slope=a.min_slope)
     if a.run is not None:
-        a.checkpoints = kept_candidates(a.run, a.last)
+        run_dir = a.run
+        if is_screened(a.run):  # the attempt trained to the end, named by the run and its seed
+            run_dir, screened_name = screened_attempt(a.run, finished=not a.candidates_only)
+            a.name = a.name or screened_name
+        a.checkpoints = kept_candidates(run_dir, a.last)
     ctrls = sorted(((load_controller("learned", p), p) for p in a.checkpoints),  # a bad file fails before any work
                    key=lambda cp: cp[0].timesteps)
     name = a.name or os.path.basename(os.path.dirname(os.path.dirname(os.path.abspath(a.checkpoints[0]))))

@@ -232,7 +232,7 @@ def _train_screened(a: argparse.Namespace, cfg, out: str) -> None:
                          then_off=a.phase_lock_then_off)
     run_dir = os.path.join(out, rec["chosen"])
     print(f"done: {rec['total_steps']:,} steps in all; {len(rec['attempts'])} attempt(s), trained to the end: "
-          f"{run_dir}\nnext: python scripts/select_checkpoint.py --run {run_dir}")
+          f"{run_dir}\nnext: python scripts/select_checkpoint.py --run {out}")
 
 
 def cli(argv: list[str] | None = None) -> None:

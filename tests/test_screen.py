@@ -3,6 +3,7 @@ screened attempt trained on is the run its seed trains unscreened."""
 
 import json
 import os
+import shutil
 
 import pytest
 import torch
@@ -13,7 +14,7 @@ from learned.config import TrainConfig, table_defaults
 from learned.extensions import PhaseLockConfig
 from learned.trainer import train
 from tests.clirun import run_script
-from tests.test_faults import one_error_line
+from tests.test_faults import ZOO, one_error_line
 
 TINY = dict(num_envs=2, n_steps=64, minibatches=4, epochs=2, workers=0, checkpoint_every=2)
 
@@ -141,6 +142,47 @@ def test_an_off_coefficient_that_would_repay_rollouts_before_the_screen_is_refus
 ])
 def test_screen_options_that_cannot_run_are_one_line_errors(tmp_path, args, message):
     assert message in one_error_line(run_script("train_learned", *args, "--out", tmp_path / "x"))
+
+
+def _screened_folder(tmp_path, **rec):
+    """A screened run's folder: seed 1 stopped at its screen, restart 1001 chosen, with one kept checkpoint (a
+    shipped policy's)."""
+    out = tmp_path / "hc-run"
+    kept = out / "seed1001" / "checkpoints"
+    kept.mkdir(parents=True)
+    shutil.copy(os.path.join(ZOO, "ant-cvae-clock-fixed25", "checkpoint.pt"), kept / "step-001499136.pt")
+    (out / "seed1").mkdir()
+    attempts = [{"seed": 1, "run": "seed1", "on_cycle": False}, {"seed": 1001, "run": "seed1001", "on_cycle": True}]
+    (out / screen.RECORD).write_text(json.dumps({"seed": 1, "attempts": attempts, "chosen": "seed1001", **rec}))
+    return out
+
+
+def test_the_attempt_a_screened_run_trained_to_the_end_is_found_from_its_record(tmp_path):
+    out = _screened_folder(tmp_path, total_steps=2_860_160)
+    assert screen.is_screened(str(out)) and not screen.is_screened(str(out / "seed1001"))
+    assert screen.screened_attempt(str(out)) == (str(out / "seed1001"), "hc-run-seed1001")
+    assert screen.screened_attempt(str(out) + os.sep)[1] == "hc-run-seed1001"
+    still = _screened_folder(tmp_path / "b")  # no total_steps: the chosen attempt is still training
+    with pytest.raises(CpgbenchError, match="seed1001 is still training"):
+        screen.screened_attempt(str(still))
+    assert screen.screened_attempt(str(still), finished=False)[0] == str(still / "seed1001")
+    none = _screened_folder(tmp_path / "c", chosen=None)  # every attempt so far still before its screen
+    with pytest.raises(CpgbenchError, match="no attempt past its screen yet"):
+        screen.screened_attempt(str(none), finished=False)
+
+
+@pytest.mark.sim
+def test_select_checkpoint_takes_a_screened_runs_folder_and_checks_the_chosen_attempts_candidates(tmp_path):
+    out = _screened_folder(tmp_path)
+    args = ["select_checkpoint", "--run", out, "--last", 1, "--omegas", 10, 25, "--seeds", 1, "--steps", 60,
+            "--min-progress", 0, "--workers", 0, "--out", tmp_path / "sel"]
+    assert "seed1001 is still training" in one_error_line(run_script(*args))
+    assert not os.path.exists(tmp_path / "sel")  # refused before any work
+    p = run_script(*args, "--candidates-only")  # while it trains, its candidates so far
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert os.listdir(tmp_path / "sel" / "candidates") == ["hc-run-seed1001-1.499M.json"]
+    row = json.loads((tmp_path / "sel" / "candidates" / "hc-run-seed1001-1.499M.json").read_text())
+    assert row["checkpoint"] == str(out / "seed1001" / "checkpoints" / "step-001499136.pt")
 
 
 @pytest.mark.slow
