@@ -830,9 +830,10 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # restart 1003, all off the cycle, seed 4 of the feet term at 3.5 after it, off the cycle, and the feet's
     # restart 1002, on it (its continuation is judged under another name), and seeds 5 and 6 of the feet term at 3
     # after it, off the cycle, and seeds 1 and 3 of the 2-value CVAE with the feet term at 3.5 after it, off the
-    # cycle (seed 2, on it, is not judged yet)
+    # cycle, and their restarts 1001 and 1003, off it (these two and seed 2, on it, are not judged yet)
     assert {r: v for r, v in late.items() if v[1] is None} == {"hc-cvae-feet5-early-s1002": (True, None),
                                                                  "hc-cvae-2v-feet5then3.5-s2": (True, None)} | {
+        r: (False, None) for r in ("hc-cvae-2v-feet5then3.5-s1001", "hc-cvae-2v-feet5then3.5-s1003")} | {
         r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3", "hc-cvae-mid-s3",
                                    "hc-cvae-mid-s4", "hc-cvae-mid-s5", "hc-cvae-lock-s2", "hc-cvae-lock-s3",
                                    "hc-cvae-lock5-s2", "hc-cvae-lock5-s3", "hc-cvae-lock5-early-s1",
