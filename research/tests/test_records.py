@@ -430,16 +430,19 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     assert (round(w[1]["tracking_error"], 2), round(w[-1]["tracking_error"], 2)) == (0.20, 0.07)
     top_first = ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")
     end = {n: round(r["windows"][-1]["progress"]) for n, r in order.items() if n != "hc-cvae-beta3-s1"}
-    # at the end the slowest but five: later runs with the phase-lock term from the first update; every other run
-    # at 626-1,987
+    # at the end the slowest but six: later runs with the phase-lock term from the first update and a 2-value run
+    # of the feet term; every other run at 615-1,987
     beta3_end = round(order["hc-cvae-beta3-s1"]["windows"][-1]["progress"])
     slower = sorted(n for n, v in end.items() if v < beta3_end)
-    assert sorted(end[n] for n in slower) == [432, 482, 494, 498, 528]
-    assert all(n.startswith(("hc-cvae-feet5", "hc-cvae-lock5-")) for n in slower)
-    assert (min(v for n, v in end.items() if n not in slower), max(end.values())) == (626, 1987)
+    assert sorted(end[n] for n in slower) == [432, 482, 494, 498, 528, 537]
+    assert all(n.startswith(("hc-cvae-feet5", "hc-cvae-lock5-")) for n in slower if end[n] != 537)
+    assert [n for n in slower if end[n] == 537] == ["hc-cvae-2v-feet5then3.5-s1003"]
+    assert (min(v for n, v in end.items() if n not in slower), max(end.values())) == (615, 1987)
     for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower,
-        # and (at 0.5-0.7M) restart 1005 of the feet term at 3 and 3.5 after the screen
-        early = ("hc-cvae-feet5then3-s1005", "hc-cvae-feet5then3.5-s1005") if k == 1 else ()  # one run to 0.86M
+        # and (at 0.5-0.7M) restart 1005 of the feet term at 3 and 3.5 after the screen, and the 2-value feet-term
+        # restart 1003 (at 0.5-1.0M) and 1001 (at 0.8-1.0M)
+        early = (("hc-cvae-feet5then3-s1005", "hc-cvae-feet5then3.5-s1005") if k == 1 else  # one run to 0.86M
+                 ("hc-cvae-2v-feet5then3.5-s1001",)) + ("hc-cvae-2v-feet5then3.5-s1003",)
         before = [n for n in order if n not in top_first + early]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
         assert all(order[n]["windows"][k]["progress"] < order["hc-cvae-beta3-s1"]["windows"][k]["progress"]
@@ -807,12 +810,16 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # restarts 1003 and 1004 (both; predicted to fail): 1003 at 3.5 passes, the screen's first miss off the cycle
     # and the feet term at 3 after 0.86M, restarts 1005 and 1006 (predicted to pass): 1006 as predicted, 1005 against it
     # and the same two restarts at 3.5 (predicted to pass), as predicted
-    assert got["0.860M"] == {"on_pass": 13, "on_fail": 9, "off_pass": 1, "off_fail": 20}
-    assert got["0.491M"] == {"on_pass": 8, "on_fail": 7, "off_pass": 6, "off_fail": 22}
+    # and the 2-value CVAE with the feet term at 3.5 after 0.86M: seed 2 (predicted to pass), against it, and
+    # restarts 1001 and 1003 (predicted to fail), as predicted
+    assert got["0.860M"] == {"on_pass": 13, "on_fail": 10, "off_pass": 1, "off_fail": 22}
+    assert got["0.491M"] == {"on_pass": 8, "on_fail": 8, "off_pass": 6, "off_fail": 24}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     assert late["hc-cvae-feet5then3.5-s1003"] == (False, True) and late["hc-cvae-feet5then3.5-s1004"] == (False, False)
     assert late["hc-cvae-feet5then3-s1006"] == (True, True) and late["hc-cvae-feet5then3-s1005"] == (True, False)
     assert late["hc-cvae-feet5then3.5-s1005"] == late["hc-cvae-feet5then3.5-s1006"] == (True, True)
+    assert late["hc-cvae-2v-feet5then3.5-s2"] == (True, False)
+    assert late["hc-cvae-2v-feet5then3.5-s1001"] == late["hc-cvae-2v-feet5then3.5-s1003"] == (False, False)
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
@@ -830,10 +837,8 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # restart 1003, all off the cycle, seed 4 of the feet term at 3.5 after it, off the cycle, and the feet's
     # restart 1002, on it (its continuation is judged under another name), and seeds 5 and 6 of the feet term at 3
     # after it, off the cycle, and seeds 1 and 3 of the 2-value CVAE with the feet term at 3.5 after it, off the
-    # cycle, and their restarts 1001 and 1003, off it (these two and seed 2, on it, are not judged yet)
-    assert {r: v for r, v in late.items() if v[1] is None} == {"hc-cvae-feet5-early-s1002": (True, None),
-                                                                 "hc-cvae-2v-feet5then3.5-s2": (True, None)} | {
-        r: (False, None) for r in ("hc-cvae-2v-feet5then3.5-s1001", "hc-cvae-2v-feet5then3.5-s1003")} | {
+    # cycle (their restarts are judged)
+    assert {r: v for r, v in late.items() if v[1] is None} == {"hc-cvae-feet5-early-s1002": (True, None)} | {
         r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3", "hc-cvae-mid-s3",
                                    "hc-cvae-mid-s4", "hc-cvae-mid-s5", "hc-cvae-lock-s2", "hc-cvae-lock-s3",
                                    "hc-cvae-lock5-s2", "hc-cvae-lock5-s3", "hc-cvae-lock5-early-s1",
@@ -855,6 +860,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert round(ec.fisher_exact(10, 8, 1, 20), 4) == 0.0008 and round(ec.fisher_exact(5, 6, 6, 22), 2) == 0.23
     assert round(ec.fisher_exact(11, 9, 1, 20), 4) == 0.0005 and round(ec.fisher_exact(6, 7, 6, 22), 2) == 0.15
     assert round(ec.fisher_exact(13, 9, 1, 20), 4) == 0.0002 and round(ec.fisher_exact(8, 7, 6, 22), 2) == 0.05
+    assert round(ec.fisher_exact(13, 10, 1, 22), 4) == 0.0002 and round(ec.fisher_exact(8, 8, 6, 24), 4) == 0.0482
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
@@ -940,15 +946,16 @@ def test_the_phase_lock_term_passes_on_seed_1_as_predicted():
 
 def test_the_pooled_halfcheetah_rate_and_its_two_try_arithmetic_are_the_stored_verdicts():
     """research/halfcheetah/seeds/README.md, when the outcome is decided: over every 4-value arm (summary.json, all
-    but the 2-value one) 7 of 29 runs trained to the end pass held-out; counting the 4-value runs screened off the
+    but the two 2-value ones) 7 of 29 runs trained to the end pass held-out; counting the 4-value runs screened off the
     cycle at 0.86M and stopped as failures, 7 of 46 (a screened run that went on under another name, its early
     checks copied there byte for byte, is counted once, judged); two tries and three of three as quoted."""
     import hashlib
 
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     arms = json.load(open(os.path.join(d, "summary.json")))["arms"]
-    passed = sum(a["passes_heldout"] for n, a in arms.items() if n != "two-value")
-    trained = sum(a["of"] for n, a in arms.items() if n != "two-value")
+    two_value = ("two-value", "two-value-feet-then-3.5")
+    passed = sum(a["passes_heldout"] for n, a in arms.items() if n not in two_value)
+    trained = sum(a["of"] for n, a in arms.items() if n not in two_value)
     rows = json.load(open(os.path.join(d, "early-check", "early_check.json")))["rows"]
 
     def digest(run: str) -> str:
@@ -1034,3 +1041,40 @@ def test_the_feet_term_at_3_5_after_the_screen_passes_both_restarts_of_seeds_5_a
         with open(os.path.join(d, run, f"eval_{run}-{chosen}-ho.csv")) as f:
             assert all(abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) < 0.01 for r in csv.DictReader(f))
         _parts_at_the_switch(d, run, f"hc-cvae-feet5then3-s100{seed}")
+
+
+def test_the_two_value_cvae_with_the_feet_term_at_3_5_after_the_screen_is_0_of_3():
+    """research/halfcheetah/seeds/README.md, the 2-value CVAE with the feet term: seed 2 (on the cycle at its
+    screen) and restarts 1001 and 1003 (off it) all fail; seed 2 steps at the cycle at omega 25 on every candidate
+    and too slowly there; restart 1003 passes both selection stages and, held-out, steps within 0.6 % of the cycle
+    at every omega with the quoted worst cases, two of them under the walk bar; the arm is 0 of 3."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    readme = " ".join(open(os.path.join(d, "README.md")).read().split())
+    arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["two-value-feet-then-3.5"]
+    assert (arm["passes_heldout"], arm["of"]) == (0, 3)
+    for seed in (2, 1001, 1003):
+        run = f"hc-cvae-2v-feet5then3.5-s{seed}"
+        sel = json.load(open(os.path.join(d, run, "selection.json")))
+        assert not sel["passes_heldout"], run
+        assert sel["configs"] and all(
+            c["seed"] == seed and c["omegas"] == [10.0, 25.0] and c["phase_lock"] == {
+                "coef": 5.0, "tau": 1.0, "signal": "feet", "until": 0.43, "then": 3.5} for c in sel["configs"].values())
+    rows = json.load(open(os.path.join(d, "hc-cvae-2v-feet5then3.5-s2", "check.json")))["runs"]
+    assert len(rows) == 6 and not any(r["passes"] for r in rows)
+    assert all(abs(r["per_omega"]["25.0"]["observed_omega"] / r["per_omega"]["25.0"]["cycle_omega"] - 1) < 0.01
+               for r in rows)
+    low = sorted(round(r["per_omega"]["25.0"]["min_progress"]) for r in rows)
+    assert (low[0], low[-1], sum(v < 500 for v in low)) == (333, 588, 5)
+    assert f"worst-case progress {low[0]}-{low[-1]} at omega 25, under 500 on five" in readme
+    sel = json.load(open(os.path.join(d, "hc-cvae-2v-feet5then3.5-s1003", "selection.json")))
+    assert sel["chosen"] == "hc-cvae-2v-feet5then3.5-s1003-1.999M"
+    held = json.load(open(os.path.join(d, "hc-cvae-2v-feet5then3.5-s1003", "heldout.json")))["runs"][0]
+    assert held["tracking"]["monotonic"] and round(held["tracking"]["slope_vs_cycle"], 2) == 1.0
+    worst = [round(v["min_progress"]) for v in held["per_omega"].values()]
+    assert [w for w, v in zip(held["per_omega"], worst) if v < 500] == ["10.0", "20.0"]
+    assert "worst case " + " / ".join(f"{w:,}" for w in worst) + " at omega 10-25" in readme
+    run = "hc-cvae-2v-feet5then3.5-s1003"
+    with open(os.path.join(d, run, f"eval_{run}-1.999M-ho.csv")) as f:
+        assert all(abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) < 0.006 for r in csv.DictReader(f))
+    screen = json.load(open(os.path.join(d, "screens", "hc-cvae-2v-feet5then3.5-s2.json")))
+    assert screen["chosen"] == "seed2" and [a["on_cycle"] for a in screen["attempts"]] == [True]
