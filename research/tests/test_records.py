@@ -430,19 +430,21 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     assert (round(w[1]["tracking_error"], 2), round(w[-1]["tracking_error"], 2)) == (0.20, 0.07)
     top_first = ("hc-cvae-lock5-top-s2", "hc-cvae-lock5-top-s3")
     end = {n: round(r["windows"][-1]["progress"]) for n, r in order.items() if n != "hc-cvae-beta3-s1"}
-    # at the end the slowest but six: later runs with the phase-lock term from the first update and a 2-value run
-    # of the feet term; every other run at 615-1,987
+    # at the end the slowest but seven: later runs with the phase-lock term from the first update and the 2-value
+    # feet-term restart 1003 at 3.5 and 2.5 after the screen; every other run at 615-1,987
     beta3_end = round(order["hc-cvae-beta3-s1"]["windows"][-1]["progress"])
     slower = sorted(n for n, v in end.items() if v < beta3_end)
-    assert sorted(end[n] for n in slower) == [432, 482, 494, 498, 528, 537]
-    assert all(n.startswith(("hc-cvae-feet5", "hc-cvae-lock5-")) for n in slower if end[n] != 537)
-    assert [n for n in slower if end[n] == 537] == ["hc-cvae-2v-feet5then3.5-s1003"]
+    assert sorted(end[n] for n in slower) == [432, 482, 494, 498, 521, 528, 537]
+    two_value = sorted(n for n in slower if n.startswith("hc-cvae-2v-"))
+    assert two_value == ["hc-cvae-2v-feet5then2.5-s1003", "hc-cvae-2v-feet5then3.5-s1003"]
+    assert all(n.startswith(("hc-cvae-feet5", "hc-cvae-lock5-")) for n in slower if n not in two_value)
     assert (min(v for n, v in end.items() if n not in slower), max(end.values())) == (615, 1987)
     for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower,
         # and (at 0.5-0.7M) restart 1005 of the feet term at 3 and 3.5 after the screen, and the 2-value feet-term
         # restart 1003 (at 0.5-1.0M) and 1001 (at 0.8-1.0M)
         early = (("hc-cvae-feet5then3-s1005", "hc-cvae-feet5then3.5-s1005") if k == 1 else  # one run to 0.86M
-                 ("hc-cvae-2v-feet5then3.5-s1001",)) + ("hc-cvae-2v-feet5then3.5-s1003",)
+                 ("hc-cvae-2v-feet5then3.5-s1001",)) + ("hc-cvae-2v-feet5then3.5-s1003",
+                                                         "hc-cvae-2v-feet5then2.5-s1003")
         before = [n for n in order if n not in top_first + early]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
         assert all(order[n]["windows"][k]["progress"] < order["hc-cvae-beta3-s1"]["windows"][k]["progress"]
@@ -812,14 +814,17 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # and the same two restarts at 3.5 (predicted to pass), as predicted
     # and the 2-value CVAE with the feet term at 3.5 after 0.86M: seed 2 (predicted to pass), against it, and
     # restarts 1001 and 1003 (predicted to fail), as predicted
-    assert got["0.860M"] == {"on_pass": 13, "on_fail": 10, "off_pass": 1, "off_fail": 22}
-    assert got["0.491M"] == {"on_pass": 8, "on_fail": 8, "off_pass": 6, "off_fail": 24}
+    # and the same seed 2 and restart 1003 at 2.5 after 0.86M (predicted to pass and to fail), as predicted
+    assert got["0.860M"] == {"on_pass": 14, "on_fail": 10, "off_pass": 1, "off_fail": 23}
+    assert got["0.491M"] == {"on_pass": 9, "on_fail": 8, "off_pass": 6, "off_fail": 25}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     assert late["hc-cvae-feet5then3.5-s1003"] == (False, True) and late["hc-cvae-feet5then3.5-s1004"] == (False, False)
     assert late["hc-cvae-feet5then3-s1006"] == (True, True) and late["hc-cvae-feet5then3-s1005"] == (True, False)
     assert late["hc-cvae-feet5then3.5-s1005"] == late["hc-cvae-feet5then3.5-s1006"] == (True, True)
     assert late["hc-cvae-2v-feet5then3.5-s2"] == (True, False)
     assert late["hc-cvae-2v-feet5then3.5-s1001"] == late["hc-cvae-2v-feet5then3.5-s1003"] == (False, False)
+    assert late["hc-cvae-2v-feet5then2.5-s2"] == (True, True)
+    assert late["hc-cvae-2v-feet5then2.5-s1003"] == (False, False)
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
@@ -861,6 +866,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert round(ec.fisher_exact(11, 9, 1, 20), 4) == 0.0005 and round(ec.fisher_exact(6, 7, 6, 22), 2) == 0.15
     assert round(ec.fisher_exact(13, 9, 1, 20), 4) == 0.0002 and round(ec.fisher_exact(8, 7, 6, 22), 2) == 0.05
     assert round(ec.fisher_exact(13, 10, 1, 22), 4) == 0.0002 and round(ec.fisher_exact(8, 8, 6, 24), 4) == 0.0482
+    assert round(ec.fisher_exact(14, 10, 1, 23), 4) == 0.0001 and round(ec.fisher_exact(9, 8, 6, 25), 4) == 0.0242
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
@@ -953,7 +959,7 @@ def test_the_pooled_halfcheetah_rate_and_its_two_try_arithmetic_are_the_stored_v
 
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     arms = json.load(open(os.path.join(d, "summary.json")))["arms"]
-    two_value = ("two-value", "two-value-feet-then-3.5")
+    two_value = ("two-value", "two-value-feet-then-3.5", "two-value-feet-then-2.5")
     passed = sum(a["passes_heldout"] for n, a in arms.items() if n not in two_value)
     trained = sum(a["of"] for n, a in arms.items() if n not in two_value)
     rows = json.load(open(os.path.join(d, "early-check", "early_check.json")))["rows"]
@@ -1078,3 +1084,28 @@ def test_the_two_value_cvae_with_the_feet_term_at_3_5_after_the_screen_is_0_of_3
         assert all(abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) < 0.006 for r in csv.DictReader(f))
     screen = json.load(open(os.path.join(d, "screens", "hc-cvae-2v-feet5then3.5-s2.json")))
     assert screen["chosen"] == "seed2" and [a["on_cycle"] for a in screen["attempts"]] == [True]
+
+
+def test_the_two_value_cvae_at_2_5_after_the_screen_passes_on_seed_2_and_fails_on_restart_1003():
+    """research/halfcheetah/seeds/README.md, 2.5 after the screen on the two 2-value runs whose lock carried: each
+    is the same run at 3.5 to 0.86M (its log through update 210) and parts at 211; seed 2 chooses 1.475M and
+    passes held-out with the quoted worst cases, every held-out episode within 2 % of the cycle; restart 1003
+    fails, 0 of 6 candidates walking, each monotonic on the cycle."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    readme = open(os.path.join(d, "README.md")).read()
+    for seed in (2, 1003):
+        run = f"hc-cvae-2v-feet5then2.5-s{seed}"
+        cfgs = json.load(open(os.path.join(d, run, "selection.json")))["configs"]
+        assert cfgs and all(c["seed"] == seed and c["omegas"] == [10.0, 25.0] and c["phase_lock"]["then"] == 2.5
+                            for c in cfgs.values()), run
+        _parts_at_the_switch(d, run, f"hc-cvae-2v-feet5then3.5-s{seed}")
+    run = "hc-cvae-2v-feet5then2.5-s2"
+    sel = json.load(open(os.path.join(d, run, "selection.json")))
+    assert sel["chosen"] == f"{run}-1.475M" and sel["passes_heldout"]
+    _assert_walks_as_quoted(d, run, "| seed 2, 2-value p(omega) {10, 25}, feet term 5 up to the screen, 2.5 after "
+                            "| 1.475M | ", readme)
+    with open(os.path.join(d, run, f"eval_{run}-1.475M-ho.csv")) as f:
+        assert all(abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) < 0.02 for r in csv.DictReader(f))
+    rows = json.load(open(os.path.join(d, "hc-cvae-2v-feet5then2.5-s1003", "check.json")))["runs"]
+    assert len(rows) == 6 and not any(r["walks"] for r in rows)
+    assert sum(r["tracking"]["monotonic"] for r in rows) == 5
