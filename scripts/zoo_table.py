@@ -86,6 +86,13 @@ def row(name: str) -> list[str] | None:
             kind += f", clock-decoding gain {cfg['clock_decode']['coef']:g}"
         if cfg["recipe"] == "clock" and cfg["beta"] != RECIPE_DEFAULTS["clock"]["beta"]:
             kind += f", beta {cfg['beta']:g}"
+        if cfg.get("phase_lock"):
+            pl = cfg["phase_lock"]
+            kind += f", phase-lock term on the {pl['signal']} {pl['coef']:g}"
+            if pl.get("until", 1.0) < 1.0:
+                kind += f", {pl['then']:g} after {pl['until']:.0%} of the steps"
+        if cfg.get("mirror"):
+            kind += ", mirror-symmetry term"
         env, form = cfg["env_id"], cfg["oscillator"] if cfg["variant"] != "mlp" else "—"
         p_omega = _p_omega(cfg) if cfg["variant"] != "mlp" else "—"
         budget = f"{prov['timesteps'] / 1e6:.2f}M steps, seed {cfg['seed']}"
