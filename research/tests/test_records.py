@@ -844,7 +844,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # restart 1003, all off the cycle, seed 4 of the feet term at 3.5 after it, off the cycle, and the feet's
     # restart 1002, on it (its continuation is judged under another name), and seeds 5 and 6 of the feet term at 3
     # after it, off the cycle, and seeds 1 and 3 of the 2-value CVAE with the feet term at 3.5 after it, off the
-    # cycle (their restarts are judged)
+    # cycle (their restarts are judged), and seed 6 of the 2-value CVAE at 2.5 after it, off the cycle
     assert {r: v for r, v in late.items() if v[1] is None} == {"hc-cvae-feet5-early-s1002": (True, None)} | {
         r: (False, None) for r in ("hc-cvae-2v-s2", "hc-vae-s1", "hc-vae-s2", "hc-vae-s3", "hc-cvae-mid-s3",
                                    "hc-cvae-mid-s4", "hc-cvae-mid-s5", "hc-cvae-lock-s2", "hc-cvae-lock-s3",
@@ -854,7 +854,10 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
                                    "hc-cvae-lock20-early-s3", "hc-cvae-lock5-top-s1",
                                    "hc-cvae-feet5-early-s2", "hc-cvae-feet5-early-s3", "hc-cvae-feet5-early-s1003",
                                    "hc-cvae-feet5then3.5-s4", "hc-cvae-feet5then3-s5", "hc-cvae-feet5then3-s6",
-                                   "hc-cvae-2v-feet5then3.5-s1", "hc-cvae-2v-feet5then3.5-s3")}
+                                   "hc-cvae-2v-feet5then3.5-s1", "hc-cvae-2v-feet5then3.5-s3",
+                                   "hc-cvae-2v-feet5then2.5-s6")} | {
+        # screened on the cycle and training on: judged when their selections land
+        r: (True, None) for r in ("hc-cvae-2v-feet5then2.5-s4", "hc-cvae-2v-feet5then2.5-s5")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
