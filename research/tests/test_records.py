@@ -857,7 +857,8 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
                                    "hc-cvae-2v-feet5then3.5-s1", "hc-cvae-2v-feet5then3.5-s3",
                                    "hc-cvae-2v-feet5then2.5-s6")} | {
         # screened on the cycle and training on: judged when their selections land
-        r: (True, None) for r in ("hc-cvae-2v-feet5then2.5-s4", "hc-cvae-2v-feet5then2.5-s5")}
+        r: (True, None) for r in ("hc-cvae-2v-feet5then2.5-s4", "hc-cvae-2v-feet5then2.5-s5",
+                                    "hc-cvae-2v-feet5then2.5-s1006")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
