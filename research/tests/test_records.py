@@ -441,9 +441,10 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     assert (min(v for n, v in end.items() if n not in slower), max(end.values())) == (615, 1987)
     for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower,
         # and (at 0.5-0.7M) restart 1005 of the feet term at 3 and 3.5 after the screen, and the 2-value feet-term
-        # restart 1003 (at 0.5-1.0M) and 1001 (at 0.8-1.0M)
+        # restart 1003 (at 0.5-1.0M), 1001 and seed 4 at 2.5 (at 0.8-1.0M)
         early = (("hc-cvae-feet5then3-s1005", "hc-cvae-feet5then3.5-s1005") if k == 1 else  # one run to 0.86M
-                 ("hc-cvae-2v-feet5then3.5-s1001", "hc-cvae-2v-feet5then2.5-s1001")) + ("hc-cvae-2v-feet5then3.5-s1003",
+                 ("hc-cvae-2v-feet5then3.5-s1001", "hc-cvae-2v-feet5then2.5-s1001", "hc-cvae-2v-feet5then2.5-s4")) + (
+                     "hc-cvae-2v-feet5then3.5-s1003",
                                                          "hc-cvae-2v-feet5then2.5-s1003")
         before = [n for n in order if n not in top_first + early]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
@@ -816,8 +817,9 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # restarts 1001 and 1003 (predicted to fail), as predicted
     # and the same seed 2 and restart 1003 at 2.5 after 0.86M (predicted to pass and to fail), as predicted
     # and restart 1001 at 2.5 (predicted to fail), against it: the screen's second miss off the cycle
-    assert got["0.860M"] == {"on_pass": 14, "on_fail": 10, "off_pass": 2, "off_fail": 23}
-    assert got["0.491M"] == {"on_pass": 9, "on_fail": 8, "off_pass": 7, "off_fail": 25}
+    # and the 2.5 arm's fresh seeds 4 and 5 (predicted to pass): 5 as predicted, 4 against it
+    assert got["0.860M"] == {"on_pass": 15, "on_fail": 11, "off_pass": 2, "off_fail": 23}
+    assert got["0.491M"] == {"on_pass": 9, "on_fail": 8, "off_pass": 8, "off_fail": 26}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     assert late["hc-cvae-feet5then3.5-s1003"] == (False, True) and late["hc-cvae-feet5then3.5-s1004"] == (False, False)
     assert late["hc-cvae-feet5then3-s1006"] == (True, True) and late["hc-cvae-feet5then3-s1005"] == (True, False)
@@ -827,6 +829,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert late["hc-cvae-2v-feet5then2.5-s2"] == (True, True)
     assert late["hc-cvae-2v-feet5then2.5-s1003"] == (False, False)
     assert late["hc-cvae-2v-feet5then2.5-s1001"] == (False, True)
+    assert late["hc-cvae-2v-feet5then2.5-s5"] == (True, True) and late["hc-cvae-2v-feet5then2.5-s4"] == (True, False)
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
@@ -857,8 +860,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
                                    "hc-cvae-2v-feet5then3.5-s1", "hc-cvae-2v-feet5then3.5-s3",
                                    "hc-cvae-2v-feet5then2.5-s6")} | {
         # screened on the cycle and training on: judged when their selections land
-        r: (True, None) for r in ("hc-cvae-2v-feet5then2.5-s4", "hc-cvae-2v-feet5then2.5-s5",
-                                    "hc-cvae-2v-feet5then2.5-s1006")}
+        r: (True, None) for r in ("hc-cvae-2v-feet5then2.5-s1006",)}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
@@ -874,6 +876,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert round(ec.fisher_exact(13, 10, 1, 22), 4) == 0.0002 and round(ec.fisher_exact(8, 8, 6, 24), 4) == 0.0482
     assert round(ec.fisher_exact(14, 10, 1, 23), 4) == 0.0001 and round(ec.fisher_exact(9, 8, 6, 25), 4) == 0.0242
     assert round(ec.fisher_exact(14, 10, 2, 23), 4) == 0.0002 and round(ec.fisher_exact(9, 8, 7, 25), 4) == 0.0527
+    assert round(ec.fisher_exact(15, 11, 2, 23), 4) == 0.0002 and round(ec.fisher_exact(9, 8, 8, 26), 4) == 0.0580
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
