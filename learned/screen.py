@@ -5,7 +5,7 @@ seed (docs/recipes.md, "The early screen").
 Measured on HalfCheetah (research/halfcheetah/seeds, "When the outcome is decided", where the counts are), where
 a run's outcome varies from seed to seed: of the CVAE runs judged so far, 2 of the 25 whose deterministic gait at
 the 0.86M checkpoint of a 2e6-step run stepped off the cycle at omega 20 or 25 passed held-out at the end, and
-15 of the 26 on it did.  So the screen saves the compute of runs that would mostly fail; it does not
+16 of the 27 on it did.  So the screen saves the compute of runs that would mostly fail; it does not
 make a run on the cycle pass.  A
 screened attempt costs the steps to its screen; ``restarts`` bounds how many are spent.
 

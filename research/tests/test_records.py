@@ -817,9 +817,10 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     # restarts 1001 and 1003 (predicted to fail), as predicted
     # and the same seed 2 and restart 1003 at 2.5 after 0.86M (predicted to pass and to fail), as predicted
     # and restart 1001 at 2.5 (predicted to fail), against it: the screen's second miss off the cycle
-    # and the 2.5 arm's fresh seeds 4 and 5 (predicted to pass): 5 as predicted, 4 against it
-    assert got["0.860M"] == {"on_pass": 15, "on_fail": 11, "off_pass": 2, "off_fail": 23}
-    assert got["0.491M"] == {"on_pass": 9, "on_fail": 8, "off_pass": 8, "off_fail": 26}
+    # and the 2.5 arm's fresh seeds 4 and 5 (predicted to pass): 5 as predicted, 4 against it, and seed 6's
+    # restart 1006 (predicted to pass), as predicted
+    assert got["0.860M"] == {"on_pass": 16, "on_fail": 11, "off_pass": 2, "off_fail": 23}
+    assert got["0.491M"] == {"on_pass": 10, "on_fail": 8, "off_pass": 8, "off_fail": 26}
     late = {r["run"]: (r["on_top_cycle"], r["passes_heldout"]) for r in stored["rows"] if r["at"] == "0.860M"}
     assert late["hc-cvae-feet5then3.5-s1003"] == (False, True) and late["hc-cvae-feet5then3.5-s1004"] == (False, False)
     assert late["hc-cvae-feet5then3-s1006"] == (True, True) and late["hc-cvae-feet5then3-s1005"] == (True, False)
@@ -830,6 +831,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert late["hc-cvae-2v-feet5then2.5-s1003"] == (False, False)
     assert late["hc-cvae-2v-feet5then2.5-s1001"] == (False, True)
     assert late["hc-cvae-2v-feet5then2.5-s5"] == (True, True) and late["hc-cvae-2v-feet5then2.5-s4"] == (True, False)
+    assert late["hc-cvae-2v-feet5then2.5-s1006"] == (True, True)
     for run in ("hc-cvae-first-s3", "hc-cvae-beta3-s1", "hc-cvae-2v-s1"):
         assert late[run] == (False, False), run
     assert late["hc-cvae-2v-s3"] == (True, False)
@@ -858,9 +860,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
                                    "hc-cvae-feet5-early-s2", "hc-cvae-feet5-early-s3", "hc-cvae-feet5-early-s1003",
                                    "hc-cvae-feet5then3.5-s4", "hc-cvae-feet5then3-s5", "hc-cvae-feet5then3-s6",
                                    "hc-cvae-2v-feet5then3.5-s1", "hc-cvae-2v-feet5then3.5-s3",
-                                   "hc-cvae-2v-feet5then2.5-s6")} | {
-        # screened on the cycle and training on: judged when their selections land
-        r: (True, None) for r in ("hc-cvae-2v-feet5then2.5-s1006",)}
+                                   "hc-cvae-2v-feet5then2.5-s6")}
     assert round(ec.fisher_exact(4, 1, 0, 12), 4) == 0.0021
     assert round(ec.fisher_exact(5, 1, 0, 13), 4) == 0.0005 and round(ec.fisher_exact(2, 3, 3, 11), 2) == 0.57
     assert round(ec.fisher_exact(6, 1, 0, 13), 4) == 0.0002 and round(ec.fisher_exact(3, 3, 3, 11), 2) == 0.30
@@ -877,6 +877,7 @@ def test_the_gait_at_the_top_omegas_at_0_86m_tells_every_halfcheetah_verdict():
     assert round(ec.fisher_exact(14, 10, 1, 23), 4) == 0.0001 and round(ec.fisher_exact(9, 8, 6, 25), 4) == 0.0242
     assert round(ec.fisher_exact(14, 10, 2, 23), 4) == 0.0002 and round(ec.fisher_exact(9, 8, 7, 25), 4) == 0.0527
     assert round(ec.fisher_exact(15, 11, 2, 23), 4) == 0.0002 and round(ec.fisher_exact(9, 8, 8, 26), 4) == 0.0580
+    assert round(ec.fisher_exact(16, 11, 2, 23), 4) == 0.0001 and round(ec.fisher_exact(10, 8, 8, 26), 4) == 0.0322
     assert ec.fisher_exact(4, 0, 0, 9) == pytest.approx(1 / 715)  # the one table as extreme: 1 / C(13, 4)
     assert round(ec.fisher_exact(2, 0, 2, 9), 3) == 0.077
     assert ec.fisher_exact(2, 2, 2, 2) == pytest.approx(1.0)
@@ -1119,3 +1120,34 @@ def test_the_two_value_cvae_at_2_5_after_the_screen_passes_on_seed_2_and_fails_o
     rows = json.load(open(os.path.join(d, "hc-cvae-2v-feet5then2.5-s1003", "check.json")))["runs"]
     assert len(rows) == 6 and not any(r["walks"] for r in rows)
     assert sum(r["tracking"]["monotonic"] for r in rows) == 5
+
+
+def test_the_two_value_cvae_at_2_5_after_the_screen_passes_on_4_of_6_seeds():
+    """research/halfcheetah/seeds/README.md, the 2.5 arm on fresh seeds 4, 5 and 6: each trained from the first
+    update with the screen; seeds 4 and 5 go on at their screens, seed 6 stops and its restart 1006 goes on; seed 5
+    (1.475M) and restart 1006 (1.597M) pass held-out with the quoted worst cases, seed 4 chooses nothing; the arm,
+    with seeds 1-3 through the forks, is 4 of 6 seeds, and every passing family steps within 1 % of the cycle at
+    the trained omegas, held-out."""
+    d = os.path.join(RESEARCH, "halfcheetah", "seeds")
+    readme = open(os.path.join(d, "README.md")).read()
+    for seed, chosen in ((4, "seed4"), (5, "seed5"), (6, "seed1006")):
+        screen = json.load(open(os.path.join(d, "screens", f"hc-cvae-2v-feet5then2.5-s{seed}.json")))
+        assert screen["chosen"] == chosen and screen["attempts"][0]["on_cycle"] == (seed != 6)
+        assert all(a["phase_lock_then"] == 2.5 for a in screen["attempts"] if a["on_cycle"] is not None
+                   and a["run"] == chosen)
+    for run, chosen in (("hc-cvae-2v-feet5then2.5-s5", "1.475M"), ("hc-cvae-2v-feet5then2.5-s1006", "1.597M")):
+        sel = json.load(open(os.path.join(d, run, "selection.json")))
+        assert sel["chosen"] == f"{run}-{chosen}" and sel["passes_heldout"]
+        assert all(c["omegas"] == [10.0, 25.0] and c["phase_lock"]["then"] == 2.5 for c in sel["configs"].values())
+        seed = run.rsplit("-s", 1)[1]
+        name = "seed 5" if seed == "5" else "seed 6 (restart 1006)"
+        _assert_walks_as_quoted(d, run, f"| {name}, 2-value p(omega) {{10, 25}}, feet term 5 up to the screen, "
+                                f"2.5 after | {chosen} | ", readme)
+        with open(os.path.join(d, run, f"eval_{run}-{chosen}-ho.csv")) as f:
+            assert all(abs(float(r["observed_omega"]) / float(r["cycle_omega"]) - 1) < 0.01
+                       for r in csv.DictReader(f) if float(r["omega"]) in (10.0, 25.0))
+    sel = json.load(open(os.path.join(d, "hc-cvae-2v-feet5then2.5-s4", "selection.json")))
+    assert sel["chosen"] is None and not sel["passes_heldout"]
+    arm = json.load(open(os.path.join(d, "summary.json")))["arms"]["two-value-feet-then-2.5"]
+    assert (arm["passes_heldout"], arm["of"]) == (4, 6)
+    assert "**At 2.5 after the screen the 2-value arm is 4 of 6** (22-96 %" in readme
