@@ -89,7 +89,7 @@ def row(name: str) -> list[str] | None:
         if cfg.get("phase_lock"):
             pl = cfg["phase_lock"]
             kind += f", phase-lock term on the {pl['signal']} {pl['coef']:g}"
-            if pl.get("until", 1.0) < 1.0:
+            if pl["until"] < 1.0:
                 kind += f", {pl['then']:g} after {pl['until']:.0%} of the steps"
         if cfg.get("mirror"):
             kind += ", mirror-symmetry term"

@@ -442,10 +442,9 @@ def test_with_beta_3_on_seed_1_the_halfcheetah_gait_follows_the_clock_too_slowly
     for k in (1, 2):  # at 0.5-0.7M and 0.8-1.0M: the slowest of every run but the top-first ones, which are slower,
         # and (at 0.5-0.7M) restart 1005 of the feet term at 3 and 3.5 after the screen, and the 2-value feet-term
         # restart 1003 (at 0.5-1.0M), 1001 and seed 4 at 2.5 (at 0.8-1.0M)
-        early = (("hc-cvae-feet5then3-s1005", "hc-cvae-feet5then3.5-s1005") if k == 1 else  # one run to 0.86M
-                 ("hc-cvae-2v-feet5then3.5-s1001", "hc-cvae-2v-feet5then2.5-s1001", "hc-cvae-2v-feet5then2.5-s4")) + (
-                     "hc-cvae-2v-feet5then3.5-s1003",
-                                                         "hc-cvae-2v-feet5then2.5-s1003")
+        early = ("hc-cvae-2v-feet5then3.5-s1003", "hc-cvae-2v-feet5then2.5-s1003") + (
+            ("hc-cvae-feet5then3-s1005", "hc-cvae-feet5then3.5-s1005") if k == 1 else  # one run to 0.86M
+            ("hc-cvae-2v-feet5then3.5-s1001", "hc-cvae-2v-feet5then2.5-s1001", "hc-cvae-2v-feet5then2.5-s4"))
         before = [n for n in order if n not in top_first + early]
         assert min(before, key=lambda n: order[n]["windows"][k]["progress"]) == "hc-cvae-beta3-s1"
         assert all(order[n]["windows"][k]["progress"] < order["hc-cvae-beta3-s1"]["windows"][k]["progress"]
@@ -963,16 +962,16 @@ def test_the_phase_lock_term_passes_on_seed_1_as_predicted():
 
 def test_the_pooled_halfcheetah_rate_and_its_two_try_arithmetic_are_the_stored_verdicts():
     """research/halfcheetah/seeds/README.md, when the outcome is decided: over every 4-value arm (summary.json, all
-    but the two 2-value ones) 7 of 29 runs trained to the end pass held-out; counting the 4-value runs screened off the
+    but the 2-value ones) 7 of 29 runs trained to the end pass held-out; counting the 4-value runs screened off the
     cycle at 0.86M and stopped as failures, 7 of 46 (a screened run that went on under another name, its early
     checks copied there byte for byte, is counted once, judged); two tries and three of three as quoted."""
     import hashlib
 
     d = os.path.join(RESEARCH, "halfcheetah", "seeds")
     arms = json.load(open(os.path.join(d, "summary.json")))["arms"]
-    two_value = ("two-value", "two-value-feet-then-3.5", "two-value-feet-then-2.5")
-    passed = sum(a["passes_heldout"] for n, a in arms.items() if n not in two_value)
-    trained = sum(a["of"] for n, a in arms.items() if n not in two_value)
+    four_value = [a for n, a in arms.items() if not n.startswith("two-value")]
+    passed = sum(a["passes_heldout"] for a in four_value)
+    trained = sum(a["of"] for a in four_value)
     rows = json.load(open(os.path.join(d, "early-check", "early_check.json")))["rows"]
 
     def digest(run: str) -> str:
@@ -1133,14 +1132,12 @@ def test_the_two_value_cvae_at_2_5_after_the_screen_passes_on_4_of_6_seeds():
     for seed, chosen in ((4, "seed4"), (5, "seed5"), (6, "seed1006")):
         screen = json.load(open(os.path.join(d, "screens", f"hc-cvae-2v-feet5then2.5-s{seed}.json")))
         assert screen["chosen"] == chosen and screen["attempts"][0]["on_cycle"] == (seed != 6)
-        assert all(a["phase_lock_then"] == 2.5 for a in screen["attempts"] if a["on_cycle"] is not None
-                   and a["run"] == chosen)
-    for run, chosen in (("hc-cvae-2v-feet5then2.5-s5", "1.475M"), ("hc-cvae-2v-feet5then2.5-s1006", "1.597M")):
+        assert next(a for a in screen["attempts"] if a["run"] == chosen)["phase_lock_then"] == 2.5
+    for run, chosen, name in (("hc-cvae-2v-feet5then2.5-s5", "1.475M", "seed 5"),
+                              ("hc-cvae-2v-feet5then2.5-s1006", "1.597M", "seed 6 (restart 1006)")):
         sel = json.load(open(os.path.join(d, run, "selection.json")))
         assert sel["chosen"] == f"{run}-{chosen}" and sel["passes_heldout"]
         assert all(c["omegas"] == [10.0, 25.0] and c["phase_lock"]["then"] == 2.5 for c in sel["configs"].values())
-        seed = run.rsplit("-s", 1)[1]
-        name = "seed 5" if seed == "5" else "seed 6 (restart 1006)"
         _assert_walks_as_quoted(d, run, f"| {name}, 2-value p(omega) {{10, 25}}, feet term 5 up to the screen, "
                                 f"2.5 after | {chosen} | ", readme)
         with open(os.path.join(d, run, f"eval_{run}-{chosen}-ho.csv")) as f:
